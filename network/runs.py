@@ -1,0 +1,107 @@
+"""Run directories: where a run writes, and how a CLI finds the live one.
+
+``axebot up`` creates ``runs/<run-id>/`` (or ``--run-dir``) and keeps ``run.json``
+in it up to date::
+
+    {"run_id": "...", "state": "starting" | "running" | "finished" | "failed",
+     "launcher_pid": 1234, "router": "tcp/127.0.0.1:40123",
+     "key_prefix": "axebot/<run-id>", "scenario": "point",
+     "socketcand": {"host": "127.0.0.1", "port": 40124, "channel": "can0"},
+     "uart_pty": "/dev/pts/7" | null}
+
+A run is *live* while its state is "running" and its launcher process exists.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from network.errors import UserError
+
+DEFAULT_RUNS_ROOT = Path("runs")
+RUN_FILE = "run.json"
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    run_dir: Path
+    data: dict[str, Any]
+
+    @property
+    def run_id(self) -> str:
+        return self.data["run_id"]
+
+    @property
+    def router(self) -> str:
+        return self.data["router"]
+
+    @property
+    def key_prefix(self) -> str:
+        return self.data["key_prefix"]
+
+    def is_live(self) -> bool:
+        return self.data.get("state") == "running" and _pid_exists(self.data.get("launcher_pid"))
+
+
+def new_run_id() -> str:
+    """Sortable and unique enough for one machine: UTC time plus the pid."""
+    return time.strftime("%Y%m%dT%H%M%S", time.gmtime()) + f"-{os.getpid()}"
+
+
+def read_run(run_dir: str | Path) -> RunInfo:
+    path = Path(run_dir) / RUN_FILE
+    try:
+        return RunInfo(Path(run_dir), json.loads(path.read_text()))
+    except FileNotFoundError:
+        raise UserError(f"{run_dir}: not a run directory (no {RUN_FILE})") from None
+    except json.JSONDecodeError as err:
+        raise UserError(f"{path}: unreadable ({err})") from None
+
+
+def write_run(run_dir: Path, data: dict[str, Any]) -> None:
+    """Atomic replace, so a reader never sees half a file."""
+    tmp = run_dir / (RUN_FILE + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    tmp.replace(run_dir / RUN_FILE)
+
+
+def update_run(run_dir: Path, **changes: Any) -> dict[str, Any]:
+    data = read_run(run_dir).data
+    data.update(changes)
+    write_run(run_dir, data)
+    return data
+
+
+def find_live_run(run_dir: str | Path | None = None, runs_root: Path = DEFAULT_RUNS_ROOT) -> RunInfo:
+    """The run named by ``run_dir``, else the newest live run under ``runs_root``."""
+    if run_dir is not None:
+        info = read_run(run_dir)
+        if not info.is_live():
+            raise UserError(f"{run_dir}: run {info.run_id} is not running (state {info.data.get('state')!r})")
+        return info
+    candidates = sorted(runs_root.glob(f"*/{RUN_FILE}"), key=lambda p: p.stat().st_mtime, reverse=True)
+    for path in candidates:
+        try:
+            info = read_run(path.parent)
+        except UserError:
+            continue
+        if info.is_live():
+            return info
+    raise UserError(f"no live run under {runs_root}/: start one with 'axebot up' or pass --run-dir DIR")
+
+
+def _pid_exists(pid: Any) -> bool:
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -1,0 +1,139 @@
+"""Scenario files: the robot, its firmware, the network and the experiment as data.
+
+A scenario is a TOML file under ``scenarios/`` (or any path). It may list other
+files in ``include = [...]`` (paths relative to itself); included tables are merged
+first, then the including file overrides them key by key. Each consumer validates
+its own section with :func:`check_keys`, so a misspelt key is reported where it is
+read, with the known keys beside it.
+
+Physical parameters are written ``name = {value = 0.025, unit = "m", source = "..."}``;
+:func:`value_of` reads either that form or a bare number.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable
+
+from network.errors import ConfigError
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """A built-in scenario name (``point``) or a path to a TOML file."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" and path.exists():
+        return path.resolve()
+    builtin = SCENARIO_DIR / f"{name_or_path}.toml"
+    if builtin.exists():
+        return builtin
+    raise ConfigError(
+        f"scenario {str(name_or_path)!r} not found: give a TOML file or one of "
+        f"{', '.join(builtin_names())}"
+    )
+
+
+def load(name_or_path: str | Path) -> dict[str, Any]:
+    """The merged scenario as plain dicts; ``scenario["name"]`` is its file stem."""
+    path = resolve(name_or_path)
+    data = _load_with_includes(path, seen=())
+    data.setdefault("name", path.stem)
+    return data
+
+
+def loads(text: str, base_dir: Path = SCENARIO_DIR) -> dict[str, Any]:
+    """Parse scenario text (used for the copy written into a run directory)."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"scenario text: {err}") from None
+    return _merge_includes(raw, base_dir, seen=())
+
+
+def _load_with_includes(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    if path in seen:
+        raise ConfigError(f"{path}: include cycle through {' -> '.join(map(str, seen))}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    return _merge_includes(raw, path.parent, seen + (path,))
+
+
+def _merge_includes(raw: dict[str, Any], base_dir: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    includes = raw.pop("include", [])
+    if isinstance(includes, str):
+        includes = [includes]
+    merged: dict[str, Any] = {}
+    for inc in includes:
+        merged = deep_merge(merged, _load_with_includes((base_dir / inc).resolve(), seen))
+    return deep_merge(merged, raw)
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``override`` wins key by key; tables merge recursively, arrays replace."""
+    out = copy.deepcopy(base)
+    for key, val in override.items():
+        if isinstance(val, dict) and isinstance(out.get(key), dict) and not _is_param(val):
+            out[key] = deep_merge(out[key], val)
+        else:
+            out[key] = copy.deepcopy(val)
+    return out
+
+
+def _is_param(table: dict[str, Any]) -> bool:
+    return "value" in table
+
+
+def value_of(entry: Any, where: str = "") -> Any:
+    """The value of ``{value=..., unit=..., source=...}`` or of a bare value."""
+    if isinstance(entry, dict):
+        if "value" not in entry:
+            raise ConfigError(f"{where}: a parameter table needs a 'value' key")
+        check_keys(entry, ("value", "unit", "source"), where)
+        return entry["value"]
+    return entry
+
+
+def check_keys(table: dict[str, Any], allowed: Iterable[str], where: str) -> None:
+    """Refuse keys a consumer does not know, naming the closest known one."""
+    allowed = list(allowed)
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            known = ", ".join(sorted(allowed))
+            raise ConfigError(f"{where}.{key}: unknown key{hint}; known keys: {known}")
+
+
+def section(scenario: dict[str, Any], name: str) -> dict[str, Any]:
+    table = scenario.get(name, {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{name}] must be a table")
+    return table
+
+
+def require_number(value: Any, where: str, *, minimum: float | None = None,
+                   maximum: float | None = None, integer: bool = False) -> float | int:
+    """A finite number in range, or a ConfigError naming the key."""
+    ok_types = (int,) if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, ok_types):
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{where}: expected {kind}, got {value!r}")
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{where}: {value!r} is below the minimum {minimum!r}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{where}: {value!r} is above the maximum {maximum!r}")
+    return value

@@ -1,0 +1,77 @@
+"""The kernel's event trace: one record per thing that happened, integer ns.
+
+Every exporter (Perfetto JSON, VCD, Gantt PNG) and every metric (response time,
+jitter, preemptions, lost releases) is a pure function of this list, so the
+live counters and the offline analysis of a saved run cannot disagree.
+
+Record kinds (``kind``; ``name`` is the subject, ``arg`` depends on the kind):
+
+==================  ===================  ==============================================
+kind                name                 arg
+==================  ===================  ==============================================
+``task_create``     task                 priority (int)
+``task_state``      task                 new state: "running", "ready", "blocked",
+                                         "suspended" (traceTASK_SWITCHED_IN/OUT,
+                                         traceMOVED_TASK_TO_READY_STATE, ...)
+``priority``        task                 new effective priority (mutex inheritance)
+``release``         task                 None: a job of the task was released
+``release_lost``    task                 None: a release was lost (semaphore full)
+``job_end``         task                 None: the job released last has completed
+``isr_enter``       isr                  None (traceISR_ENTER)
+``isr_exit``        isr                  None (traceISR_EXIT)
+``tick``            "tick"               tick count after the increment
+``sem_give``        semaphore/queue      giver (task or isr name)
+``sem_give_failed`` semaphore/queue      giver (queue full: traceQUEUE_SEND_FROM_ISR_FAILED)
+``sem_take``        semaphore/queue      taker
+``sem_timeout``     semaphore/queue      task whose take/receive timed out
+``mutex_lock``      mutex                task
+``mutex_unlock``    mutex                task
+``pin``             pin (e.g. "psoc.gp2d02_vin")  new level or value (int)
+``mark``            free label           free value (firmware annotations)
+==================  ===================  ==============================================
+
+Records are ordered by time, then by the order the kernel produced them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterable, Iterator, NamedTuple
+
+import msgpack
+
+TRACE_FORMAT = "axebot-rtos-trace/1"
+
+
+class TraceEvent(NamedTuple):
+    t_ns: int
+    kind: str
+    name: str
+    arg: Any = None
+
+
+def write_trace(path: str | Path, header: dict[str, Any], events: Iterable[TraceEvent]) -> None:
+    """Write ``header`` then the events as one msgpack stream.
+
+    ``header`` describes the task set so a saved trace can be analysed alone:
+    ``{"kernel": {...config...}, "tasks": {name: {"priority", "period_ns",
+    "deadline_ns", "wcet_ns", ...}}}``.
+    """
+    packer = msgpack.Packer()
+    with open(path, "wb") as out:
+        out.write(packer.pack({"format": TRACE_FORMAT, **header}))
+        for ev in events:
+            out.write(packer.pack(tuple(ev)))
+
+
+def read_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent]]:
+    with open(path, "rb") as src:
+        unpacker = msgpack.Unpacker(src, raw=False, strict_map_key=False)
+        header = next(unpacker)
+        if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
+            raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
+        return header, [TraceEvent(*rec) for rec in unpacker]
+
+
+def iter_kind(events: Iterable[TraceEvent], kind: str) -> Iterator[TraceEvent]:
+    return (ev for ev in events if ev.kind == kind)
