@@ -1,0 +1,67 @@
+"""Messages on the NetPC ⇄ mbed Ethernet link: msgpack maps with a versioned schema.
+
+Every message is ``{"v": SCHEMA_VERSION, "type": <type>, <fields>}``. Both ends
+validate: a sender cannot emit a malformed message, and a receiver counts and
+drops what does not decode instead of crashing on it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import msgpack
+
+SCHEMA_VERSION = 1
+
+_NUM = (int, float)
+# type -> {field: allowed python types}
+SCHEMAS: dict[str, dict[str, tuple[type, ...]]] = {
+    # NetPC -> mbed
+    "goal": {"x_m": _NUM, "y_m": _NUM, "theta_rad": _NUM, "seq": (int,)},
+    "stop": {"seq": (int,)},
+    # mbed -> NetPC
+    "odometry": {"x_m": _NUM, "y_m": _NUM, "theta_rad": _NUM, "seq": (int,), "t_can_ns": (int,)},
+    "wheel_speeds": {"wheel_radps": (list,), "t_can_ns": (int,)},
+    "psoc_status": {"signals": (dict,), "t_can_ns": (int,)},
+    "mbed_heartbeat": {"counter": (int,), "can_frames_bridged": (int,), "can_frames_rejected": (int,),
+                       "eth_rejected": (int,)},
+}
+
+
+class SchemaError(ValueError):
+    pass
+
+
+def encode(msg_type: str, **fields: Any) -> bytes:
+    message = {"v": SCHEMA_VERSION, "type": msg_type, **fields}
+    validate(message)
+    return msgpack.packb(message)
+
+
+def decode(data: bytes) -> dict[str, Any]:
+    try:
+        message = msgpack.unpackb(data)
+    except Exception as err:  # msgpack raises several types for garbage
+        raise SchemaError(f"not msgpack: {err}") from None
+    validate(message)
+    return message
+
+
+def validate(message: Any) -> None:
+    if not isinstance(message, dict):
+        raise SchemaError("message is not a map")
+    if message.get("v") != SCHEMA_VERSION:
+        raise SchemaError(f"schema version {message.get('v')!r}, expected {SCHEMA_VERSION}")
+    schema = SCHEMAS.get(message.get("type"))
+    if schema is None:
+        raise SchemaError(f"unknown message type {message.get('type')!r}")
+    fields = set(message) - {"v", "type"}
+    if fields != set(schema):
+        raise SchemaError(f"{message['type']}: fields {sorted(fields)}, expected {sorted(schema)}")
+    for name, types in schema.items():
+        value = message[name]
+        if isinstance(value, bool) or not isinstance(value, types):
+            raise SchemaError(f"{message['type']}.{name}: bad type {type(value).__name__}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SchemaError(f"{message['type']}.{name}: not finite")

@@ -1,0 +1,200 @@
+"""The hub process: Zenoh router, time master, CAN bus and Ethernet link.
+
+``python -m network.hub --role hub ...`` is started by ``axebot up``. It opens
+the run's only Zenoh listener (a router on 127.0.0.1), waits for the four
+participants' liveliness tokens, then conducts virtual time until the duration
+ends or it is told to stop.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import zenoh
+
+from network import keys, zenoh_config
+from network.can.recorder import BusRecorder
+from network.can.socketcand import SocketcandServer
+from network.conductor import ROLES, Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
+from network.media import Media
+from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
+from network.window import Done, Grant, decode_done, encode_grant
+
+ATTACH_TIMEOUT_S = 30.0
+WINDOW_TIMEOUT_S = 30.0
+
+
+class ZenohTransport:
+    """Grants out on ``<prefix>/<role>/grant``, answers back on ``<prefix>/<role>/done``."""
+
+    def __init__(self, session: zenoh.Session, prefix: str, roles: tuple[str, ...]) -> None:
+        self.roles = roles
+        self._answers: queue.Queue[bytes] = queue.Queue()
+        self._publishers = {
+            role: session.declare_publisher(keys.grant(prefix, role), express=True,
+                                            congestion_control=zenoh.CongestionControl.BLOCK)
+            for role in roles}
+        session.declare_subscriber(keys.done(prefix), lambda s: self._answers.put(s.payload.to_bytes()))
+        self.alive: set[str] = set()
+        self._alive_changed = threading.Event()
+        session.liveliness().declare_subscriber(keys.alive(prefix, "*"), self._on_token, history=True)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        role = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.add(role)
+        else:
+            self.alive.discard(role)
+        self._alive_changed.set()
+
+    def wait_attached(self, timeout_s: float, stopping: threading.Event) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not set(self.roles) <= self.alive:
+            if stopping.is_set():
+                raise ParticipantFailed("hub", "stopped before every node attached")
+            if time.monotonic() > deadline:
+                missing = ", ".join(sorted(set(self.roles) - self.alive))
+                raise ParticipantFailed(missing, f"did not attach within {timeout_s:.0f} s")
+            self._alive_changed.wait(0.1)
+            self._alive_changed.clear()
+
+    def exchange(self, grants: dict[str, Grant]) -> dict[str, Done]:
+        seq = next(iter(grants.values())).seq
+        for role, grant in grants.items():
+            self._publishers[role].put(encode_grant(grant))
+        dones: dict[str, Done] = {}
+        deadline = time.monotonic() + WINDOW_TIMEOUT_S
+        while len(dones) < len(grants):
+            try:
+                done = decode_done(self._answers.get(timeout=0.1))
+            except queue.Empty:
+                dead = [r for r in grants if r not in dones and r not in self.alive]
+                if dead:
+                    raise ParticipantFailed(dead[0], "process left the network") from None
+                if time.monotonic() > deadline:
+                    late = [r for r in grants if r not in dones]
+                    raise ParticipantFailed(late[0], f"no answer within {WINDOW_TIMEOUT_S:.0f} s") from None
+                continue
+            if done.seq == seq:
+                dones[done.role] = done
+        return dones
+
+
+class Hub:
+    def __init__(self, args: Any, session: zenoh.Session, stopping: threading.Event) -> None:
+        self.args = args
+        self.run_dir: Path = args.run_dir
+        self.prefix: str = args.key_prefix
+        self.stopping = stopping
+        self.log = setup_logging("hub")
+        scenario = read_scenario(self.run_dir)
+        settings = run_settings(scenario)
+        self.recorder = BusRecorder(self.run_dir / "can.log")
+        # the launcher chose the port and wrote it into run.json, so tools find it there
+        self.socketcand = SocketcandServer(host="127.0.0.1", port=args.socketcand_port, channel="can0")
+        self.socketcand.start()
+        self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
+        self.transport = ZenohTransport(session, self.prefix, ROLES)
+        end_ns = None if args.duration is None else int(round(args.duration * 1e9))
+        self.conductor = Conductor(self.transport, self.media,
+                                   ConductorConfig(settings["quantum_ns"], end_ns), Pacer(args.speed))
+        self.conductor.before_window.append(self._admit_external)
+        self._faults: queue.Queue[zenoh.Query] = queue.Queue()
+        session.declare_queryable(keys.status(self.prefix, "hub"), self._reply_status)
+        session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
+
+    def _on_can_frame(self, msg: Any, sender: str) -> None:
+        self.recorder.record(msg)
+        self.socketcand.broadcast(msg)
+
+    def _admit_external(self, t_ns: int) -> None:
+        """Tool frames and fault requests enter at a window start, never mid-window."""
+        self.media.submit_tool_frames(t_ns, self.socketcand.drain_tool_frames())
+        while True:
+            try:
+                query = self._faults.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                request = msgpack.unpackb(query.payload.to_bytes())
+                kind = request.pop("kind")
+                self.media.can.inject(kind, **request)
+                answer = {"ok": True, "t_virtual_ns": t_ns, "kind": kind}
+                self.log.info("fault injected at t=%d ns: %s %s", t_ns, kind, request)
+            except Exception as err:  # a bad request is answered, never fatal
+                answer = {"ok": False, "error": f"{type(err).__name__}: {err}"}
+            query.reply(query.key_expr, json.dumps(answer))
+            query.drop()
+
+    def status(self) -> dict[str, Any]:
+        c = self.conductor
+        return {"t_virtual_s": c.t_ns / 1e9, "windows": c.seq, "quantum_ms": c.config.quantum_ns / 1e6,
+                "speed": "max" if c.pacer.speed is None else c.pacer.speed,
+                "lag_ms": round(c.pacer.lag_s * 1000, 3), "max_lag_ms": round(c.pacer.max_lag_s * 1000, 3),
+                "real_time_factor": round(c.pacer.real_time_factor(c.t_ns), 3),
+                "socketcand": {"host": "127.0.0.1", "port": self.socketcand.port, "channel": "can0"},
+                **self.media.stats()}
+
+    def _reply_status(self, query: zenoh.Query) -> None:
+        # reply on our own key: the query's key may be a wildcard over every role
+        query.reply(keys.status(self.prefix, "hub"), json.dumps(self.status()))
+
+    def run(self) -> int:
+        self.transport.wait_attached(ATTACH_TIMEOUT_S, self.stopping)
+        self.log.info("all nodes attached; conducting (quantum %d ns)", self.conductor.config.quantum_ns)
+        reason = self.conductor.run(should_stop=self.stopping.is_set)
+        if reason == "duration":
+            self.conductor.stop_participants()
+        stats = self.status()
+        (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        self.log.info("%s at t=%.3f s (real-time factor %.2f)", reason, stats["t_virtual_s"],
+                      stats["real_time_factor"])
+        return 0
+
+    def close(self) -> None:
+        self.socketcand.close()
+        self.recorder.close()
+
+
+def parse_speed(text: str) -> float | None:
+    if text == "max":
+        return None
+    speed = float(text)
+    if not speed > 0 or speed == float("inf"):
+        raise ValueError("speed must be a positive number or 'max'")
+    return speed
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = base_arguments("hub", "AxeBot hub: Zenoh router, time master, CAN bus, Ethernet link")
+    parser.add_argument("--speed", type=parse_speed, default=1.0)
+    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--socketcand-port", type=int, default=0, help="loopback port for CAN tools (0: any)")
+    args = parser.parse_args(argv)
+    stopping = stop_event()
+    session = open_session("hub", args.run_dir, zenoh_config.router_config(args.router))
+    hub = None
+    try:
+        token = session.liveliness().declare_token(keys.alive(args.key_prefix, "hub"))  # kept: dropping undeclares
+        hub = Hub(args, session, stopping)
+        return hub.run()
+    except ParticipantFailed as err:
+        setup_logging("hub").error("%s", err)
+        (args.run_dir / "failure.json").write_text(json.dumps({"role": err.role, "reason": err.reason}) + "\n")
+        return 3
+    finally:
+        if hub is not None:
+            hub.close()
+        token.undeclare()
+        session.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

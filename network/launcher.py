@@ -1,0 +1,293 @@
+"""``axebot up``: start hub, plant, psoc, mbed and netpc; stop them all cleanly.
+
+Each role is its own ``python -m ...`` process in its own session (so a Ctrl-C in
+the terminal reaches only the launcher, which then stops the others in order),
+with stdout and stderr in ``<run-dir>/logs/<role>.log``. Readiness is the
+liveliness token each process declares once it can take part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from network import keys, runs, scenario as scenarios, zenoh_config
+from network.errors import UserError
+from network.hub import parse_speed
+
+ROLE_MODULES = {
+    "hub": "network.hub",
+    "plant": "plant",
+    "psoc": "nodes.psoc",
+    "mbed": "nodes.mbed",
+    "netpc": "nodes.netpc",
+}
+READY_TIMEOUT_S = 60.0
+STOP_GRACE_S = 3.0
+LOG_TAIL_LINES = 15
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("up", help="start the whole network (hub, plant, psoc, mbed, netpc)",
+                              description="Start the five processes of the emulated AxeBot network.")
+    p.add_argument("--scenario", default="idle",
+                   help=f"built-in name ({', '.join(scenarios.builtin_names())}) or a TOML file")
+    p.add_argument("--speed", default="1", help="virtual seconds per wall second, or 'max' (default 1)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many virtual seconds and print a summary")
+    p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<run-id>")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's [run] seed")
+    p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    speed = _speed(args.speed)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UserError(f"--duration {args.duration}: must be a positive number of virtual seconds")
+    scenario = scenarios.load(args.scenario)
+    if args.seed is not None:
+        scenario.setdefault("run", {})["seed"] = args.seed
+    duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
+    if duration is None and speed is None:
+        raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
+    run_id = runs.new_run_id()
+    run_dir = args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "logs").mkdir(exist_ok=True)
+    (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+    network = Network(run_dir, run_id, scenario, speed, duration)
+    return network.run(json_summary=args.json)
+
+
+def _speed(text: str) -> float | None:
+    try:
+        return parse_speed(text)
+    except ValueError:
+        raise UserError(f"--speed {text!r}: give a positive number or 'max'") from None
+
+
+def free_loopback_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+class Network:
+    def __init__(self, run_dir: Path, run_id: str, scenario: dict[str, Any],
+                 speed: float | None, duration: float | None) -> None:
+        self.run_dir = run_dir
+        self.run_id = run_id
+        self.scenario = scenario
+        self.speed = speed
+        self.duration = duration
+        self.prefix = keys.prefix(run_id)
+        self.router = f"tcp/127.0.0.1:{free_loopback_port()}"
+        self.socketcand = {"host": "127.0.0.1", "port": free_loopback_port(), "channel": "can0"}
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._signal: int | None = None
+        self._wake = threading.Event()
+
+    # --- processes -------------------------------------------------------------
+    def _command(self, role: str) -> list[str]:
+        cmd = [sys.executable, "-m", ROLE_MODULES[role], "--role", role, "--run-dir", str(self.run_dir),
+               "--router", self.router, "--key-prefix", self.prefix]
+        if role == "hub":
+            cmd += ["--speed", "max" if self.speed is None else repr(self.speed),
+                    "--socketcand-port", str(self.socketcand["port"])]
+            if self.duration is not None:
+                cmd += ["--duration", repr(float(self.duration))]
+        return cmd
+
+    def _spawn(self, role: str) -> None:
+        log = open(self.run_dir / "logs" / f"{role}.log", "ab")
+        self.procs[role] = subprocess.Popen(self._command(role), stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+
+    def _dead(self) -> list[str]:
+        return [role for role, proc in self.procs.items() if proc.poll() is not None]
+
+    def stop_all(self) -> None:
+        """SIGTERM to each process we started, by pid; SIGKILL whatever is left after the grace time."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for proc in self.procs.values():
+            try:
+                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    def log_tail(self, role: str) -> str:
+        path = self.run_dir / "logs" / f"{role}.log"
+        try:
+            lines = path.read_text(errors="replace").splitlines()
+        except FileNotFoundError:
+            return "(no log)"
+        return "\n".join("    " + line for line in lines[-LOG_TAIL_LINES:])
+
+    # --- lifecycle -------------------------------------------------------------
+    def run(self, json_summary: bool = False) -> int:
+        runs.write_run(self.run_dir, {"run_id": self.run_id, "state": "starting", "launcher_pid": os.getpid(),
+                                      "router": self.router, "key_prefix": self.prefix,
+                                      "scenario": self.scenario.get("name"), "speed": self.speed or "max",
+                                      "duration_s": self.duration, "socketcand": self.socketcand, "uart_pty": None})
+        previous = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            return self._run(json_summary)
+        finally:
+            self.stop_all()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self._signal = signum
+        self._wake.set()
+
+    def _run(self, json_summary: bool) -> int:
+        say = (lambda *a: print(*a, file=sys.stderr)) if json_summary else print
+        self._spawn("hub")
+        if not self._wait_listening():
+            return self._fail("hub", "did not open its Zenoh router", say)
+        with _Watcher(self.router, self.prefix) as watcher:
+            for role in ("plant", "psoc", "mbed", "netpc"):
+                self._spawn(role)
+            failed = self._wait_ready(watcher)
+            if failed:
+                return self._fail(failed, "did not become ready", say)
+            runs.update_run(self.run_dir, state="running")
+            info = runs.read_run(self.run_dir).data
+            say(f"axebot: run {self.run_id} up ({self.scenario.get('name')}, "
+                f"speed {'max' if self.speed is None else self.speed}"
+                f"{'' if self.duration is None else f', {self.duration:g} s virtual'})")
+            say(f"  run directory  {self.run_dir}")
+            say(f"  logs           {self.run_dir / 'logs'}/<role>.log")
+            if info.get("socketcand"):
+                sc = info["socketcand"]
+                say(f"  CAN tools      python -m can.viewer -i axebot   (socketcand {sc['host']}:{sc['port']})")
+            if info.get("uart_pty"):
+                say(f"  PSoC UART      python -m serial.tools.miniterm {info['uart_pty']} 115200")
+            if self.duration is None:
+                say("  stop with Ctrl-C")
+            return self._supervise(watcher, say, json_summary)
+
+    def _wait_listening(self) -> bool:
+        """Until the hub's router accepts TCP on its loopback port (or the hub died)."""
+        port = int(self.router.rsplit(":", 1)[1])
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline and self.procs["hub"].poll() is None:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                    return True
+            except OSError:
+                time.sleep(0.05)
+        return False
+
+    def _wait_ready(self, watcher: "_Watcher") -> str | None:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline and self._signal is None:
+            dead = self._dead()
+            if dead:
+                return dead[0]
+            if set(ROLE_MODULES) <= watcher.alive:
+                return None
+            watcher.changed.wait(0.1)
+            watcher.changed.clear()
+        if self._signal is not None:
+            return None
+        missing = sorted(set(ROLE_MODULES) - watcher.alive)
+        return missing[0] if missing else None
+
+    def _supervise(self, watcher: "_Watcher", say: Any, json_summary: bool) -> int:
+        while True:
+            if self._signal is not None:
+                self.stop_all()
+                runs.update_run(self.run_dir, state="stopped")
+                say(f"axebot: stopped by {signal.Signals(self._signal).name}; all processes ended")
+                return 128 + self._signal
+            hub = self.procs["hub"]
+            if hub.poll() == 0:
+                return self._finish(say, json_summary)
+            dead = self._dead()
+            crashed = [r for r in dead if self.procs[r].returncode != 0]
+            if crashed:
+                return self._fail(crashed[0], f"exited with code {self.procs[crashed[0]].returncode}", say)
+            if dead and not self._hub_finishes():
+                return self._fail(dead[0], "left the run before it ended", say)
+            self._wake.wait(0.1)
+
+    def _hub_finishes(self) -> bool:
+        """A node ends cleanly only when the hub ends the run; give the hub time to follow."""
+        try:
+            return self.procs["hub"].wait(timeout=STOP_GRACE_S) == 0
+        except subprocess.TimeoutExpired:
+            return False
+
+    def _finish(self, say: Any, json_summary: bool) -> int:
+        deadline = time.monotonic() + STOP_GRACE_S + 2
+        while time.monotonic() < deadline and len(self._dead()) < len(self.procs):
+            time.sleep(0.05)
+        failed = [r for r in self._dead() if self.procs[r].returncode != 0]
+        if failed:
+            return self._fail(failed[0], f"exited with code {self.procs[failed[0]].returncode}", say)
+        runs.update_run(self.run_dir, state="finished")
+        from network.report import summarise
+        summary = summarise(self.run_dir)
+        if json_summary:
+            print(json.dumps(summary, sort_keys=True))
+        else:
+            say(summary["text"])
+        return 0
+
+    def _fail(self, role: str, why: str, say: Any) -> int:
+        failure = self.run_dir / "failure.json"
+        if failure.exists() and role == "hub":
+            detail = json.loads(failure.read_text())
+            role, why = detail["role"], detail["reason"]
+        self.stop_all()
+        runs.update_run(self.run_dir, state="failed")
+        print(f"axebot: {role} {why}; stopped the others. Last lines of {role}.log:", file=sys.stderr)
+        if role in ROLE_MODULES:
+            print(self.log_tail(role), file=sys.stderr)
+        return 1
+
+
+class _Watcher:
+    """The launcher's own Zenoh client, watching the run's liveliness tokens."""
+
+    def __init__(self, router: str, prefix: str) -> None:
+        self.router = router
+        self.prefix = prefix
+        self.alive: set[str] = set()
+        self.changed = threading.Event()
+        self.session: zenoh.Session | None = None
+
+    def __enter__(self) -> "_Watcher":
+        # the hub needs a moment to listen; a client session retries for connect/timeout_ms
+        self.session = zenoh.open(zenoh_config.client_config(self.router))
+        self.session.liveliness().declare_subscriber(keys.alive(self.prefix, "*"), self._on_token, history=True)
+        return self
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        role = str(sample.key_expr).rsplit("/", 1)[-1]
+        (self.alive.add if sample.kind == zenoh.SampleKind.PUT else self.alive.discard)(role)
+        self.changed.set()
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.session is not None:
+            self.session.close()

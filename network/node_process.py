@@ -1,0 +1,92 @@
+"""The process around one participant: Zenoh client, grants in, done out.
+
+Start-up order matters: the grant subscriber, the status and input queryables
+exist before the liveliness token is declared, so a hub that sees the token can
+grant the first window at once.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+from typing import Any, Callable
+
+import msgpack
+import zenoh
+
+from network import keys, zenoh_config
+from network.host import ParticipantHost
+from network.participant import Participant
+from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
+from network.window import decode_grant, encode_done
+
+POLL_S = 0.2
+
+
+def main(role: str, description: str, factory: Callable[..., Participant],
+         argv: list[str] | None = None) -> int:
+    args = base_arguments(role, description).parse_args(argv)
+    log = setup_logging(role)
+    stopping = stop_event()
+    scenario = read_scenario(args.run_dir)
+    participant = factory(scenario=scenario, run_dir=args.run_dir)
+    host = ParticipantHost(participant)
+    grants: queue.Queue[bytes] = queue.Queue()
+    inputs: queue.Queue[zenoh.Query] = queue.Queue()
+    hub_gone = stopping  # the hub vanishing ends this node exactly like SIGTERM
+    prefix = args.key_prefix
+
+    session = open_session(role, args.run_dir, zenoh_config.client_config(args.router))
+    try:
+        session.declare_subscriber(keys.grant(prefix, role), lambda s: grants.put(s.payload.to_bytes()))
+        done_pub = session.declare_publisher(keys.done(prefix, role), express=True,
+                                             congestion_control=zenoh.CongestionControl.BLOCK)
+        status_key = keys.status(prefix, role)
+        session.declare_queryable(status_key, lambda q: q.reply(status_key, json.dumps(participant.status())))
+        session.declare_queryable(keys.external_input(prefix, role), inputs.put)
+        session.liveliness().declare_subscriber(
+            keys.alive(prefix, "hub"),
+            lambda s: hub_gone.set() if s.kind == zenoh.SampleKind.DELETE else None)
+        token = session.liveliness().declare_token(keys.alive(prefix, role))  # undeclared when dropped
+        log.info("ready: %s", keys.alive(prefix, role))
+        t_ns = 0
+        while not stopping.is_set():
+            try:
+                grant = decode_grant(grants.get(timeout=POLL_S))
+            except queue.Empty:
+                continue
+            _apply_inputs(inputs, participant, grant.t_start_ns)
+            done = host.handle(grant)
+            done_pub.put(encode_done(done))
+            t_ns = grant.t_end_ns
+            if grant.stop or done.error:
+                break
+        log.info("stopping at t=%d ns", t_ns)
+    finally:
+        host.close()
+        if "token" in locals():
+            token.undeclare()
+        session.close()
+    return 0
+
+
+def _apply_inputs(inputs: "queue.Queue[zenoh.Query]", participant: Participant, t_ns: int) -> None:
+    """External inputs enter at the start of the window that follows their arrival."""
+    while True:
+        try:
+            query = inputs.get_nowait()
+        except queue.Empty:
+            return
+        try:
+            request = msgpack.unpackb(query.payload.to_bytes()) if query.payload else {}
+            answer = participant.external_input(request)
+            answer = {"ok": True, "t_virtual_ns": t_ns, **answer}
+        except (ValueError, TypeError) as err:
+            answer = {"ok": False, "error": str(err)}
+        query.reply(query.key_expr, json.dumps(answer))
+        query.drop()
+
+
+if __name__ == "__main__":
+    sys.exit("run a node with python -m nodes.psoc (or plant, nodes.mbed, nodes.netpc)")

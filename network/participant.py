@@ -1,0 +1,45 @@
+"""The seam every emulated device sits behind: plant, psoc, mbed, netpc.
+
+A participant is a deterministic model that advances in windows of virtual time.
+It never reads the wall clock and never talks to another participant directly:
+everything it sends leaves through ``advance``'s return value and reaches its
+receivers through the hub's media models.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any
+
+from network.window import Envelope
+
+
+class Participant(ABC):
+    role: str = ""
+
+    @abstractmethod
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+        """Run the model over ``[t_start_ns, t_end_ns)``.
+
+        ``inbox`` holds the messages delivered in this window, each at its own
+        ``t_ns`` (``t_start_ns <= t_ns < t_end_ns``), in delivery order. Returns
+        what the participant sent, each stamped with its virtual send time.
+        """
+
+    def status(self) -> dict[str, Any]:
+        """A JSON-able snapshot for ``axebot status``; called from another thread."""
+        return {}
+
+    def external_input(self, request: dict[str, Any]) -> dict[str, Any]:
+        """An input from outside the emulation (a CLI goal), applied at the next window start."""
+        raise ValueError(f"{self.role} takes no external input")
+
+    def close(self) -> None:
+        """Flush and close the files the participant writes into the run directory."""
+
+
+def run_file(run_dir: str | Path, name: str) -> Path:
+    path = Path(run_dir) / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path

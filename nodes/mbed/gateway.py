@@ -1,0 +1,121 @@
+"""The mbed LPC1768: the gateway between the NetPC's Ethernet and the PSoC's CAN.
+
+Ethernet goals become DBC frames on the CAN bus; PSoC frames become telemetry
+messages for the NetPC. Every 100 ms (the DBC cycle time) it sends its
+heartbeat on both sides, which is what keeps the PSoC's CAN watchdog quiet.
+What does not decode on either side is counted and dropped.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from pathlib import Path
+from typing import Any
+
+import can
+
+from network.can import codec
+from network.can.node_bus import WindowCanBus
+from network.ethernet import schema
+from network.participant import Participant
+from network.scenario import check_keys, require_number, section
+from network.window import CAN, ETH, Envelope
+
+log = logging.getLogger(__name__)
+MBED_KEYS = ("gateway_latency_us", "heartbeat_ms")
+
+# CAN frame name -> (Ethernet type, converter)
+_UPLINK = {
+    "OdometryPose": ("odometry", lambda s, t: {"x_m": s["x"], "y_m": s["y"], "theta_rad": s["theta"],
+                                              "seq": int(s["seq"]), "t_can_ns": t}),
+    "WheelSpeeds": ("wheel_speeds", lambda s, t: {"wheel_radps": [s["wheel1"], s["wheel2"], s["wheel3"]],
+                                                  "t_can_ns": t}),
+    "PsocStatus": ("psoc_status", lambda s, t: {"signals": {k: float(v) for k, v in s.items()},
+                                                "t_can_ns": t}),
+}
+
+
+class MbedGateway(Participant):
+    role = "mbed"
+
+    def __init__(self, scenario: dict[str, Any], run_dir: Path) -> None:
+        cfg = section(scenario, "mbed")
+        check_keys(cfg, MBED_KEYS, "mbed")
+        self.latency_ns = int(require_number(cfg.get("gateway_latency_us", 20), "mbed.gateway_latency_us",
+                                             minimum=0) * 1000)
+        self.heartbeat_ns = int(require_number(cfg.get("heartbeat_ms", 100), "mbed.heartbeat_ms",
+                                               minimum=1) * 1_000_000)
+        self.now_ns = 0
+        # a frame reaches the CAN controller after the gateway's processing time
+        self.bus = WindowCanBus("can0", clock=lambda: self.now_ns + self.latency_ns)
+        self._next_heartbeat_ns = 0
+        self._eth_out: list[Envelope] = []
+        self.counter = 0
+        self.bridged = 0
+        self.can_rejected = 0
+        self.eth_rejected = 0
+
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+        # inbox is in delivery order; heartbeats interleave at their own instants
+        events = [(env.t_ns, 1, i, env) for i, env in enumerate(inbox)]
+        while self._next_heartbeat_ns < t_end_ns:
+            events.append((self._next_heartbeat_ns, 0, -1, None))
+            self._next_heartbeat_ns += self.heartbeat_ns
+        heapq.heapify(events)
+        while events:
+            t_ns, _, _, env = heapq.heappop(events)
+            self.now_ns = t_ns
+            if env is None:
+                self._heartbeat()
+            elif env.kind == CAN:
+                self._from_can(self.bus.deliver(t_ns, env.payload))
+            elif env.kind == ETH:
+                self._from_ethernet(env.payload[2])
+        out, self._eth_out = self._eth_out, []
+        return out + self.bus.take_outbox()
+
+    def _send_eth(self, data: bytes) -> None:
+        self._eth_out.append(Envelope(self.now_ns + self.latency_ns, ETH, ["mbed", "netpc", data]))
+
+    def _heartbeat(self) -> None:
+        self.counter = (self.counter + 1) % 256
+        self.bus.send(codec.encode("MbedHeartbeat", {"counter": self.counter, "ethernet_ok": 1}))
+        self._send_eth(schema.encode("mbed_heartbeat", counter=self.counter, can_frames_bridged=self.bridged,
+                                     can_frames_rejected=self.can_rejected, eth_rejected=self.eth_rejected))
+
+    def _from_ethernet(self, data: bytes) -> None:
+        try:
+            msg = schema.decode(data)
+        except schema.SchemaError as err:
+            self.eth_rejected += 1
+            log.warning("t=%d ns: dropped Ethernet message: %s", self.now_ns, err)
+            return
+        if msg["type"] == "goal":
+            frame = codec.encode("GoalPose", {"x": msg["x_m"], "y": msg["y_m"], "theta": msg["theta_rad"]})
+        elif msg["type"] == "stop":
+            frame = codec.encode("Stop", {"reason": 1})
+        else:
+            self.eth_rejected += 1
+            return
+        self.bus.send(frame)
+        self.bridged += 1
+
+    def _from_can(self, frame: can.Message) -> None:
+        try:
+            name, signals = codec.decode(frame)
+        except codec.FrameError as err:
+            self.can_rejected += 1
+            log.warning("t=%d ns: dropped CAN frame: %s", self.now_ns, err)
+            return
+        if name in _UPLINK:
+            msg_type, convert = _UPLINK[name]
+            self._send_eth(schema.encode(msg_type, **convert(signals, self.now_ns)))
+            self.bridged += 1
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+    def status(self) -> dict[str, Any]:
+        return {"heartbeat": self.counter, "can_frames_bridged": self.bridged,
+                "can_frames_rejected": self.can_rejected, "eth_rejected": self.eth_rejected}

@@ -1,0 +1,37 @@
+"""The PSoC 5LP CAN block: transmit through the bus, receive into a FIFO.
+
+Frames reach the RX FIFO at their end-of-frame time (a hardware event); when the
+FIFO is full the frame is lost and counted, as the controller's overrun flag
+would show. Transmit buffers and arbitration are the medium's model.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import can
+
+
+class CanController:
+    def __init__(self, bus: can.BusABC, rx_fifo_depth: int = 16) -> None:
+        self._bus = bus
+        self.rx_fifo: deque[can.Message] = deque()
+        self.rx_fifo_depth = rx_fifo_depth
+        self.rx_overruns = 0
+        self.tx_frames = 0
+        self.rx_frames = 0
+
+    def on_frame(self, msg: can.Message) -> None:
+        """Hardware: a frame addressed to this node completed on the bus."""
+        self.rx_frames += 1
+        if len(self.rx_fifo) >= self.rx_fifo_depth:
+            self.rx_overruns += 1
+        else:
+            self.rx_fifo.append(msg)
+
+    def receive(self) -> can.Message | None:
+        return self.rx_fifo.popleft() if self.rx_fifo else None
+
+    def send(self, msg: can.Message) -> None:
+        self.tx_frames += 1
+        self._bus.send(msg)

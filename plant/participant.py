@@ -1,0 +1,91 @@
+"""The plant as a participant: the robot's physics between the PSoC's pins.
+
+Signals from the PSoC (H-bridge inputs, GP2D02 measurement starts) are applied
+at their instant; the plant integrates to the window end and answers with one
+sensor frame (encoder counts, accelerometer volts, compass registers, latched
+GP2D02 bytes) that the PSoC's input pins show from that instant on.
+Ground truth is written to ``ground_truth.csv`` every ``SAMPLE_NS``.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from pathlib import Path
+from typing import Any
+
+from network.participant import Participant, run_file
+from network.scenario import section
+from network.window import SIGNAL, Envelope
+from plant.model import Plant
+
+log = logging.getLogger(__name__)
+SAMPLE_NS = 10_000_000
+TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "u_mps", "v_mps", "omega_radps",
+                 "wheel1_radps", "wheel2_radps", "wheel3_radps")
+
+
+def make_plant(scenario: dict[str, Any]) -> Plant:
+    return Plant.from_scenario(section(scenario, "plant"), seed=int(section(scenario, "run").get("seed", 1)))
+
+
+class PlantNode(Participant):
+    role = "plant"
+
+    def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
+        self.plant = make_plant(scenario)
+        self._next_sample_ns = 0
+        self._file = open(run_file(run_dir, "ground_truth.csv"), "w", newline="") if run_dir else None
+        self._csv = csv.writer(self._file, lineterminator="\n") if self._file else None
+        if self._csv:
+            self._csv.writerow(TRUTH_COLUMNS)
+        self.ignored_signals = 0
+
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+        for env in inbox:
+            self._run_to(env.t_ns)
+            if env.kind == SIGNAL:
+                self._apply(env.t_ns, *env.payload)
+        self._run_to(t_end_ns)
+        return [Envelope(t_end_ns, SIGNAL, ["sensors", self.sensor_frame()])]
+
+    def _run_to(self, t_ns: int) -> None:
+        while self._next_sample_ns <= t_ns:
+            self.plant.advance_to(self._next_sample_ns)
+            self._record()
+            self._next_sample_ns += SAMPLE_NS
+        self.plant.advance_to(t_ns)
+
+    def _apply(self, t_ns: int, name: str, value: Any) -> None:
+        if name == "bridge":
+            wheel, duty, direction, brake = value
+            self.plant.set_bridge(wheel, duty, direction, brake)
+        elif name == "gp2d02_start":
+            self.plant.gp2d02_latch(value, t_ns)
+        elif name == "cmps03_write":
+            self.plant.cmps03_write(*value)
+        else:
+            self.ignored_signals += 1
+            log.warning("t=%d ns: unknown signal %r ignored", t_ns, name)
+
+    def sensor_frame(self) -> dict[str, Any]:
+        p = self.plant
+        return {"encoders": list(p.encoder_counts()), "accel_v": list(p.accelerometer_volts()),
+                "cmps03": p.cmps03_registers(), "gp2d02": [p.gp2d02_value(i) for i in range(8)]}
+
+    def _record(self) -> None:
+        if self._csv is None:
+            return
+        p = self.plant
+        values = (*p.pose(), *p.body_velocity(), *p.wheel_speeds())
+        self._csv.writerow((p.t_ns, *(f"{v:.6f}" for v in values)))
+
+    def status(self) -> dict[str, Any]:
+        x, y, theta = self.plant.pose()
+        return {"t_virtual_s": self.plant.t_ns / 1e9,
+                "ground_truth": {"x_m": x, "y_m": y, "theta_rad": theta},
+                "state": self.plant.state_dict()}
+
+    def close(self) -> None:
+        if self._file:
+            self._file.close()

@@ -1,0 +1,91 @@
+"""The hub's pieces alone: window encoding, Ethernet timing, schema, scenarios, goals."""
+
+import math
+
+import pytest
+
+from network import scenario
+from network.errors import ConfigError, UserError
+from network.ethernet import schema
+from network.ethernet.link import FRAME_OVERHEAD_BYTES, EthernetConfig, EthernetLink
+from network.window import CAN, ETH, Done, Envelope, Grant, decode_done, decode_grant, encode_done, encode_grant
+from nodes.netpc.goals import validate_goal
+
+
+def test_window_messages_round_trip_bytes_and_ints():
+    grant = Grant(7, 1_000_000, 2_000_000, [Envelope(1_500_000, CAN, [0x100, False, False, 2, b"\x01\x02"])])
+    assert decode_grant(encode_grant(grant)) == grant
+    done = Done(7, "mbed", [Envelope(1_000_001, ETH, ["mbed", "netpc", b"x"])])
+    assert decode_done(encode_done(done)) == done
+
+
+def test_ethernet_arrival_is_serialisation_plus_latency_and_queues_per_direction():
+    link = EthernetLink(EthernetConfig(latency_ns=200_000, bandwidth_bps=100_000_000), seed=1)
+    wire_ns = (100 + FRAME_OVERHEAD_BYTES) * 8 * 10   # 10 ns per bit at 100 Mbit/s
+    first = link.transmit(0, "netpc", "mbed", 100)
+    assert first == wire_ns + 200_000
+    assert link.transmit(0, "netpc", "mbed", 100) == 2 * wire_ns + 200_000   # waits for the wire
+    assert link.transmit(0, "mbed", "netpc", 100) == wire_ns + 200_000       # other direction is free
+    assert link.frame_count(3000) == 3
+
+
+def test_ethernet_loss_is_seeded():
+    a = EthernetLink(EthernetConfig(loss_rate=0.5), seed=3)
+    b = EthernetLink(EthernetConfig(loss_rate=0.5), seed=3)
+    ra = [a.transmit(i * 10**6, "netpc", "mbed", 10) for i in range(50)]
+    assert ra == [b.transmit(i * 10**6, "netpc", "mbed", 10) for i in range(50)]
+    assert 0 < a.lost < 50
+
+
+def test_ethernet_config_refuses_unknown_keys():
+    with pytest.raises(ConfigError, match="latency_ms.*did you mean 'latency_us'"):
+        EthernetConfig.from_scenario({"latency_ms": 1})
+
+
+@pytest.mark.parametrize("bad", [
+    b"\xc1garbage", b"\x90",
+    schema.encode("goal", x_m=1.0, y_m=2.0, theta_rad=3.0, seq=1)[:-1],
+])
+def test_schema_rejects_malformed_messages(bad):
+    with pytest.raises(schema.SchemaError):
+        schema.decode(bad)
+
+
+def test_schema_checks_fields_types_and_finiteness():
+    assert schema.decode(schema.encode("stop", seq=3))["seq"] == 3
+    with pytest.raises(schema.SchemaError, match="fields"):
+        schema.encode("goal", x_m=1.0, y_m=2.0, seq=1)
+    with pytest.raises(schema.SchemaError, match="not finite"):
+        schema.encode("goal", x_m=math.nan, y_m=2.0, theta_rad=0.0, seq=1)
+
+
+@pytest.mark.parametrize("goal, message", [
+    ((math.nan, 0, 0), "x=nan: coordinates must be finite numbers in m"),
+    ((0, math.inf, 0), "y=inf: coordinates must be finite"),
+    ((40.0, 0, 0), "x=40 m: outside what the CAN GoalPose frame carries"),
+    ((0, 0, -33.0), "theta=-33 rad: outside"),
+])
+def test_goal_validation_names_the_bad_coordinate(goal, message):
+    with pytest.raises(UserError, match=message.replace("(", r"\(")):
+        validate_goal(*goal)
+
+
+def test_goal_at_the_encoding_limit_is_accepted():
+    assert validate_goal(32.767, -32.768, 4) == (32.767, -32.768, 4.0)
+
+
+def test_scenario_includes_merge_and_unknown_keys_are_named(tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_text('[can]\nbitrate = 500000\n[plant.body]\nmass = {value = 2.0, unit = "kg"}\n')
+    top = tmp_path / "top.toml"
+    top.write_text('include = ["base.toml"]\n[plant.body]\nmass = {value = 3.0, unit = "kg"}\n')
+    data = scenario.load(top)
+    assert data["can"]["bitrate"] == 500000
+    assert scenario.value_of(data["plant"]["body"]["mass"]) == 3.0
+    with pytest.raises(ConfigError, match=r"can\.bitrat: unknown key \(did you mean 'bitrate'\?\)"):
+        scenario.check_keys({"bitrat": 1}, ["bitrate"], "can")
+
+
+def test_missing_scenario_lists_the_built_in_ones():
+    with pytest.raises(ConfigError, match="point"):
+        scenario.load("no-such-scenario")
