@@ -19,7 +19,7 @@ from typing import Any
 import msgpack
 import zenoh
 
-from network import keys, zenoh_config
+from network import keys, runs, zenoh_config
 from network.can.recorder import BusRecorder
 from network.can.socketcand import SocketcandServer
 from network.conductor import ROLES, Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
@@ -102,7 +102,7 @@ class Hub:
         self.socketcand.start()
         self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
         self.transport = ZenohTransport(session, self.prefix, ROLES)
-        end_ns = None if args.duration is None else int(round(args.duration * 1e9))
+        end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         self.conductor = Conductor(self.transport, self.media,
                                    ConductorConfig(settings["quantum_ns"], end_ns), Pacer(args.speed))
         self.conductor.before_window.append(self._admit_external)
@@ -175,7 +175,7 @@ def parse_speed(text: str) -> float | None:
 def main(argv: list[str] | None = None) -> int:
     parser = base_arguments("hub", "AxeBot hub: Zenoh router, time master, CAN bus, Ethernet link")
     parser.add_argument("--speed", type=parse_speed, default=1.0)
-    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--duration", type=float, default=None, help="virtual seconds; 0 or absent: until stopped")
     parser.add_argument("--socketcand-port", type=int, default=0, help="loopback port for CAN tools (0: any)")
     args = parser.parse_args(argv)
     stopping = stop_event()
@@ -194,6 +194,16 @@ def main(argv: list[str] | None = None) -> int:
             hub.close()
         token.undeclare()
         session.close()
+        _mark_prepared_run_ended(args.run_dir)
+
+
+def _mark_prepared_run_ended(run_dir: Path) -> None:
+    """A run without a launcher (compose.yaml) is ended by its hub."""
+    try:
+        if runs.read_run(run_dir).data.get("launcher_pid") is None:
+            runs.update_run(run_dir, state="finished")
+    except Exception:  # a missing or foreign run.json is not the hub's to fix
+        pass
 
 
 if __name__ == "__main__":

@@ -26,6 +26,15 @@ def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
             MbedGateway(scenario, run_dir), NetpcAgent(scenario, run_dir)]
 
 
+def check_scenario(scenario: dict[str, Any]) -> None:
+    """Build every model once, so a bad scenario is refused before any process starts."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        Media(scenario, run_settings(scenario)["seed"])
+        for participant in build_participants(scenario, Path(tmp)):
+            participant.close()
+
+
 def run_inline(scenario: dict[str, Any], run_dir: Path, duration_s: float) -> dict[str, Any]:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")

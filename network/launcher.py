@@ -51,25 +51,66 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario's [run] seed")
     p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
     p.set_defaults(func=run)
+    register_prepare(subparsers)
 
 
 def run(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration {args.duration}: must be a positive number of virtual seconds")
-    scenario = scenarios.load(args.scenario)
-    if args.seed is not None:
-        scenario.setdefault("run", {})["seed"] = args.seed
+    scenario = load_checked_scenario(args.scenario, args.seed)
     duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
     if duration is None and speed is None:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
     run_id = runs.new_run_id()
-    run_dir = args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id
+    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    network = Network(run_dir, run_id, scenario, speed, duration)
+    return network.run(json_summary=args.json)
+
+
+def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:
+    """The merged scenario, refused here with one clear line if any node would refuse it."""
+    scenario = scenarios.load(name)
+    if seed is not None:
+        scenario.setdefault("run", {})["seed"] = seed
+    from network.inline import check_scenario
+    check_scenario(scenario)
+    return scenario
+
+
+def prepare_run_dir(run_dir: Path, scenario: dict[str, Any]) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
-    network = Network(run_dir, run_id, scenario, speed, duration)
-    return network.run(json_summary=args.json)
+    return run_dir
+
+
+def register_prepare(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("prepare", help="write a run directory for processes started by hand "
+                                              "or by compose.yaml", description=(
+        "Create a run directory (scenario.json, run.json) without starting anything; each process "
+        "is then started with its own command line, as compose.yaml does."))
+    p.add_argument("--scenario", default="idle")
+    p.add_argument("--run-dir", type=Path, required=True)
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--router", required=True, help="tcp/127.0.0.1:<port> the hub will listen on")
+    p.add_argument("--socketcand-port", type=int, required=True)
+    p.add_argument("--seed", type=int, default=None)
+    p.set_defaults(func=run_prepare)
+
+
+def run_prepare(args: argparse.Namespace) -> int:
+    zenoh_config.check_endpoint(args.router)
+    scenario = load_checked_scenario(args.scenario, args.seed)
+    run_dir = prepare_run_dir(args.run_dir, scenario)
+    # no launcher watches a prepared run: it is live while its state says so
+    runs.write_run(run_dir, {"run_id": args.run_id, "state": "running", "launcher_pid": None,
+                             "router": args.router, "key_prefix": keys.prefix(args.run_id),
+                             "scenario": scenario.get("name"), "speed": None, "duration_s": None,
+                             "socketcand": {"host": "127.0.0.1", "port": args.socketcand_port, "channel": "can0"},
+                             "uart_pty": None})
+    print(f"prepared {run_dir} for run {args.run_id}")
+    return 0
 
 
 def _speed(text: str) -> float | None:
@@ -170,7 +211,8 @@ class Network:
             failed = self._wait_ready(watcher)
             if failed:
                 return self._fail(failed, "did not become ready", say)
-            runs.update_run(self.run_dir, state="running")
+            runs.update_run(self.run_dir, state="running",
+                            pids={role: proc.pid for role, proc in self.procs.items()})
             info = runs.read_run(self.run_dir).data
             say(f"axebot: run {self.run_id} up ({self.scenario.get('name')}, "
                 f"speed {'max' if self.speed is None else self.speed}"

@@ -3,8 +3,8 @@
 ``axebot up`` creates ``runs/<run-id>/`` (or ``--run-dir``) and keeps ``run.json``
 in it up to date::
 
-    {"run_id": "...", "state": "starting" | "running" | "finished" | "failed",
-     "launcher_pid": 1234, "router": "tcp/127.0.0.1:40123",
+    {"run_id": "...", "state": "starting" | "running" | "finished" | "failed" | "stopped",
+     "launcher_pid": 1234 | null (a run prepared for compose.yaml), "router": "tcp/127.0.0.1:40123",
      "key_prefix": "axebot/<run-id>", "scenario": "point",
      "socketcand": {"host": "127.0.0.1", "port": 40124, "channel": "can0"},
      "uart_pty": "/dev/pts/7" | null}
@@ -45,7 +45,11 @@ class RunInfo:
         return self.data["key_prefix"]
 
     def is_live(self) -> bool:
-        return self.data.get("state") == "running" and _pid_exists(self.data.get("launcher_pid"))
+        if self.data.get("state") != "running":
+            return False
+        pid = self.data.get("launcher_pid")
+        # a prepared run (compose.yaml) has no launcher; its hub marks it finished
+        return pid is None or _pid_exists(pid)
 
 
 def new_run_id() -> str:

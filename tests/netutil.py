@@ -1,0 +1,95 @@
+"""Helpers for tests that run the real network as separate processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+AXEBOT = str(BIN / "axebot")
+
+
+def axebot(*args: str, timeout: float = 120, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([AXEBOT, *args], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0); it is gone for our purposes
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+class LiveRun:
+    """``axebot up`` in the background; always stopped (by pid) when the test ends."""
+
+    def __init__(self, run_dir: Path, *args: str) -> None:
+        self.run_dir = run_dir
+        self.proc = subprocess.Popen([AXEBOT, "up", "--run-dir", str(run_dir), *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def info(self) -> dict:
+        return json.loads((self.run_dir / "run.json").read_text())
+
+    def wait_running(self, timeout: float = 60) -> dict:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"axebot up exited {self.proc.returncode}: {self.proc.stderr.read()}")
+            try:
+                info = self.info()
+                if info.get("state") == "running":
+                    return info
+            except (FileNotFoundError, json.JSONDecodeError):
+                pass
+            time.sleep(0.1)
+        raise AssertionError("run did not start")
+
+    def status(self) -> dict:
+        out = axebot("status", "--json", "--run-dir", str(self.run_dir), timeout=30)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    def interrupt(self, timeout: float = 10) -> tuple[int, str, str]:
+        self.proc.send_signal(signal.SIGINT)
+        out, err = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, out, err
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        # never leave a child behind, even if the launcher itself was killed
+        try:
+            pids = self.info().get("pids", {})
+        except (FileNotFoundError, json.JSONDecodeError):
+            pids = {}
+        for pid in pids.values():
+            if pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)

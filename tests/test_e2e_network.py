@@ -1,0 +1,162 @@
+"""The real network across five processes, driven from the CLI as a user would."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from network import scenario as scenarios
+from network.inline import run_inline
+from tests.netutil import LiveRun, axebot, pid_alive, port_free
+
+pytestmark = pytest.mark.slow
+
+
+def _pose_error(pose: dict, goal: tuple[float, float, float]) -> tuple[float, float]:
+    return math.hypot(pose["x_m"] - goal[0], pose["y_m"] - goal[1]), abs(pose["theta_rad"] - goal[2])
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    run = LiveRun(tmp_path_factory.mktemp("live") / "run", "--scenario", "idle", "--speed", "4")
+    try:
+        run.wait_running()
+        yield run
+    finally:
+        run.close()
+
+
+def test_every_role_is_its_own_process_with_its_role_on_the_command_line(live):
+    pids = live.info()["pids"]
+    assert sorted(pids) == ["hub", "mbed", "netpc", "plant", "psoc"]
+    for role, pid in pids.items():
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        assert b"-m" in cmdline and b"--role" in cmdline and role.encode() in cmdline
+
+
+def test_zenoh_sessions_are_loopback_only_without_scouting(live):
+    info = live.info()
+    router = info["router"]
+    assert re.fullmatch(r"tcp/127\.0\.0\.1:\d+", router)
+    for role in ("hub", "plant", "psoc", "mbed", "netpc"):
+        cfg = json.loads((live.run_dir / "zenoh" / f"{role}.json").read_text())
+        assert cfg["scouting/multicast/enabled"] is False
+        assert cfg["scouting/gossip/enabled"] is False
+        if role == "hub":
+            assert cfg["mode"] == "router" and cfg["listen/endpoints"] == [router]
+            assert cfg["connect/endpoints"] == []
+        else:
+            assert cfg["mode"] == "client" and cfg["listen/endpoints"] == []
+            assert cfg["connect/endpoints"] == [router]
+    # and what the kernel says: every socket our processes listen on is bound to 127.0.0.1
+    pids = set(info["pids"].values())
+    listening = subprocess.run(["ss", "-Hlntup"], capture_output=True, text=True).stdout.splitlines()
+    ours = [line for line in listening if any(f"pid={pid}," in line for pid in pids)]
+    assert ours, "the hub must listen somewhere"
+    for line in ours:
+        local = line.split()[4]
+        assert local.startswith("127.0.0.1:"), line
+    assert not [line for line in ours if line.startswith("udp")], "no UDP (multicast scouting) sockets"
+
+
+@pytest.mark.parametrize("args, message", [
+    (("nan", "0", "0"), "goal x=nan: coordinates must be finite numbers in m"),
+    (("0", "inf", "0"), "goal y=inf: coordinates must be finite numbers in m"),
+    (("0", "0", "40"), "goal theta=40 rad: outside what the CAN GoalPose frame carries"),
+    (("1", "two", "0"), "goal y='two': coordinates must be finite numbers in m"),
+])
+def test_bad_goals_get_one_line_exit_2_and_nothing_is_sent(live, args, message):
+    before = live.status()["nodes"]["netpc"]["goals_sent"]
+    out = axebot("goal", *args, "--run-dir", str(live.run_dir))
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"axebot goal: {message}")
+    assert live.status()["nodes"]["netpc"]["goals_sent"] == before
+
+
+def test_goal_from_the_cli_reaches_the_robot_and_converges(live):
+    out = axebot("goal", "2", "3", "4", "--run-dir", str(live.run_dir))
+    assert out.returncode == 0, out.stderr
+    assert "sent by the NetPC node" in out.stdout
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        status = live.status()
+        if status["ground_truth"] and status["odometry"]:
+            dpos, dtheta = _pose_error(status["ground_truth"], (2, 3, 4))
+            if dpos < 0.02 and dtheta < 0.02:
+                break
+        time.sleep(0.5)
+    else:
+        pytest.fail(f"did not converge: {status['ground_truth']}")
+    assert set(status) >= {"ground_truth", "odometry", "t_virtual_s", "nodes"}
+    assert all(node["alive"] for node in status["nodes"].values())
+    assert status["nodes"]["hub"]["can"]["frames"] > 0
+    assert _pose_error(status["odometry"], (2, 3, 4))[0] < 0.02
+
+
+def test_ctrl_c_stops_all_five_and_frees_the_ports(tmp_path):
+    run = LiveRun(tmp_path / "run", "--scenario", "idle")
+    try:
+        info = run.wait_running()
+        t0 = time.monotonic()
+        code, _, err = run.interrupt()
+        assert time.monotonic() - t0 < 5
+        assert code == 128 + signal.SIGINT
+        assert "stopped by SIGINT" in err + _
+        assert not [r for r, pid in info["pids"].items() if pid_alive(pid)]
+        assert port_free(int(info["router"].rsplit(":", 1)[1]))
+        assert port_free(info["socketcand"]["port"])
+    finally:
+        run.close()
+
+
+def test_a_dead_node_is_named_and_the_rest_are_stopped(tmp_path):
+    run = LiveRun(tmp_path / "run", "--scenario", "idle")
+    try:
+        info = run.wait_running()
+        os.kill(info["pids"]["psoc"], signal.SIGKILL)
+        out, err = run.proc.communicate(timeout=20)
+        assert run.proc.returncode not in (0, None)
+        assert "psoc" in err.splitlines()[0]
+        assert not [r for r, pid in info["pids"].items() if pid_alive(pid)]
+    finally:
+        run.close()
+
+
+def _run_point(run_dir: Path, duration: str = "6") -> subprocess.CompletedProcess:
+    out = axebot("up", "--scenario", "point", "--speed", "max", "--duration", duration, "--run-dir", str(run_dir))
+    assert out.returncode == 0, out.stderr
+    return out
+
+
+RUN_FILES = ("telemetry.csv", "ground_truth.csv", "can.log", "psoc_trace.msgpack")
+
+
+def test_point_twice_at_speed_max_gives_identical_files_and_inline_matches(tmp_path):
+    first = _run_point(tmp_path / "a")
+    _run_point(tmp_path / "b")
+    run_inline(scenarios.load("point"), tmp_path / "inline", duration_s=6.0)
+    for name in RUN_FILES:
+        a = (tmp_path / "a" / name).read_bytes()
+        assert a == (tmp_path / "b" / name).read_bytes(), f"{name} differs between two runs"
+        assert a == (tmp_path / "inline" / name).read_bytes(), f"{name} differs inline vs distributed"
+    assert "final error" in first.stdout
+    assert (tmp_path / "a" / "pose.png").stat().st_size > 10_000
+
+
+def test_point_json_summary_reports_converged_pose(tmp_path):
+    out = axebot("up", "--scenario", "point", "--speed", "max", "--duration", "12", "--json",
+                 "--run-dir", str(tmp_path / "j"))
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    dpos, dtheta = _pose_error(summary["ground_truth"], (2, 3, 4))
+    assert dpos < 0.02 and dtheta < 0.02
+    assert summary["odometry"] is not None
