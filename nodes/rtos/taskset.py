@@ -1,0 +1,473 @@
+"""A task set as data (TOML) → kernel objects, trace header and RTA model.
+
+File layout (``axebot schedule TASKSET.toml``; ``scenarios/table2.toml`` is the example)::
+
+    [kernel]                 # any KernelConfig field; these four are the usual ones
+    tick_hz = 1000           # configTICK_RATE_HZ
+    time_slicing = true      # configUSE_TIME_SLICING
+    context_switch_ns = 0
+    tick_isr_ns = 0
+
+    [[task]]                 # periodic: a hardware timer ISR gives a binary semaphore
+    name = "kinematic"       # (xSemaphoreGiveFromISR + portYIELD_FROM_ISR, as in the paper §5)
+    priority = 3
+    period_ms = 50
+    wcet_us = 2000
+    offset_ms = 0            # optional: first timer interrupt
+    deadline_ms = 50         # optional, default: the period
+    stack_bytes = 1024       # optional
+
+    [[task]]                 # a body: steps executed in a loop, top to bottom
+    name = "distance"
+    priority = 3
+    body = [{compute_us = 100}, {delay_ms = 70}, {compute_us = 3000}]
+
+Body steps: ``{compute_us = N}``, ``{delay_ms = N}`` (vTaskDelay(pdMS_TO_TICKS(N)),
+at least one tick), ``{take = "sem"}`` / ``{give = "sem"}`` (binary semaphores,
+created empty), ``{lock = "mutex"}`` / ``{unlock = "mutex"}`` (mutexes with
+priority inheritance). A body with a delay is released at each wake from a delay
+(its jobs run from a wake to the next delay call); ``offset_ms`` on a body is an
+initial delay before the loop.
+
+Validation happens here, at the edge: an unknown key, a wrong type or an
+inconsistent task raises :class:`~network.errors.ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from network.errors import ConfigError
+from network.scenario import check_keys, require_number
+from nodes.rtos.rta import Interferer, RtaResult, RtaTask, pip_blocking_ns, response_times
+
+NS_PER_US = 1_000
+NS_PER_MS = 1_000_000
+NS_PER_S = 1_000_000_000
+STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock")
+TASK_KEYS = ("name", "priority", "period_ms", "wcet_us", "body", "offset_ms", "deadline_ms", "stack_bytes")
+TIMER_NVIC_PRIORITY = 5  # at configMAX_SYSCALL_INTERRUPT_PRIORITY: may call FromISR APIs
+DEFAULT_DURATION_NS = NS_PER_S
+MAX_DEFAULT_DURATION_NS = 60 * NS_PER_S
+
+
+@dataclass(frozen=True)
+class Step:
+    """One body step: ``kind`` in compute/delay/take/give/lock/unlock, ``arg`` ns, ticks or a name."""
+
+    kind: str
+    arg: Any
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    priority: int
+    period_ns: int | None = None
+    wcet_ns: int | None = None
+    body: tuple[Step, ...] | None = None
+    offset_ns: int = 0
+    deadline_ns: int | None = None
+    stack_bytes: int | None = None
+
+    @property
+    def is_periodic(self) -> bool:
+        return self.period_ns is not None
+
+
+@dataclass(frozen=True)
+class TaskSet:
+    kernel: dict[str, Any]
+    tasks: tuple[TaskSpec, ...]
+
+    @property
+    def tick_hz(self) -> int:
+        return int(self.kernel.get("tick_hz", 1000))
+
+    @property
+    def tick_ns(self) -> int:
+        return NS_PER_S // self.tick_hz
+
+    def semaphores(self) -> list[str]:
+        return _names_of(self.tasks, ("take", "give"))
+
+    def mutexes(self) -> list[str]:
+        return _names_of(self.tasks, ("lock", "unlock"))
+
+
+def _names_of(tasks: tuple[TaskSpec, ...], kinds: tuple[str, ...]) -> list[str]:
+    names: list[str] = []
+    for task in tasks:
+        for step in task.body or ():
+            if step.kind in kinds and step.arg not in names:
+                names.append(step.arg)
+    return names
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def load_taskset(path: str | Path) -> TaskSet:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ConfigError(f"{path}: {err}") from None
+    return parse_taskset(data, str(path))
+
+
+def kernel_config_keys() -> tuple[str, ...]:
+    from nodes.rtos import KernelConfig
+
+    if dataclasses.is_dataclass(KernelConfig):
+        return tuple(f.name for f in dataclasses.fields(KernelConfig))
+    return ("tick_hz", "time_slicing", "context_switch_ns", "tick_isr_ns")
+
+
+def parse_taskset(data: dict[str, Any], where: str) -> TaskSet:
+    check_keys(data, ("kernel", "task", "name", "description"), where)
+    kernel = data.get("kernel", {})
+    if not isinstance(kernel, dict):
+        raise ConfigError(f"{where}: [kernel] must be a table")
+    check_keys(kernel, kernel_config_keys(), f"{where}: [kernel]")
+    for key, value in kernel.items():
+        if not isinstance(value, bool):
+            require_number(value, f"{where}: kernel.{key}", minimum=0, integer=True)
+    if "tick_hz" in kernel:
+        require_number(kernel["tick_hz"], f"{where}: kernel.tick_hz", minimum=1, maximum=NS_PER_S, integer=True)
+    entries = data.get("task", [])
+    if not isinstance(entries, list) or not entries:
+        raise ConfigError(f"{where}: needs at least one [[task]] entry")
+    tick_hz = int(kernel.get("tick_hz", 1000))
+    tasks = tuple(_parse_task(entry, f"{where}: task[{i}]", tick_hz) for i, entry in enumerate(entries))
+    names = [t.name for t in tasks]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"{where}: task name {dupes[0]!r} is used twice; names must be unique")
+    taskset = TaskSet(dict(kernel), tasks)
+    clash = set(taskset.semaphores()) & set(taskset.mutexes())
+    if clash:
+        raise ConfigError(f"{where}: {sorted(clash)[0]!r} is used both as a semaphore and as a mutex")
+    return taskset
+
+
+def _parse_task(entry: Any, where: str, tick_hz: int) -> TaskSpec:
+    if not isinstance(entry, dict):
+        raise ConfigError(f"{where}: must be a table")
+    check_keys(entry, TASK_KEYS, where)
+    name = entry.get("name")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}: needs a name (a non-empty string)")
+    where = f"{where.rsplit(':', 1)[0]}: task {name!r}"
+    if "priority" not in entry:
+        raise ConfigError(f"{where}: needs a priority (integer, higher is more urgent)")
+    priority = int(require_number(entry["priority"], f"{where}.priority", minimum=0, integer=True))
+    periodic = "period_ms" in entry or "wcet_us" in entry
+    if periodic == ("body" in entry):
+        raise ConfigError(f"{where}: give either period_ms and wcet_us, or a body list (not both, not neither)")
+    common = dict(
+        name=name, priority=priority,
+        offset_ns=_ns(entry, "offset_ms", NS_PER_MS, where, default=0),
+        deadline_ns=_ns(entry, "deadline_ms", NS_PER_MS, where, default=None, minimum=1e-6),
+        stack_bytes=(int(require_number(entry["stack_bytes"], f"{where}.stack_bytes", minimum=1, integer=True))
+                     if "stack_bytes" in entry else None),
+    )
+    if not periodic:
+        return TaskSpec(body=_parse_body(entry["body"], f"{where}.body", tick_hz), **common)
+    for key in ("period_ms", "wcet_us"):
+        if key not in entry:
+            raise ConfigError(f"{where}: a periodic task needs both period_ms and wcet_us (missing {key})")
+    period_ns = _ns(entry, "period_ms", NS_PER_MS, where, minimum=1e-6)
+    wcet_ns = _ns(entry, "wcet_us", NS_PER_US, where, minimum=0)
+    if common["deadline_ns"] is None:
+        common["deadline_ns"] = period_ns
+    return TaskSpec(period_ns=period_ns, wcet_ns=wcet_ns, **common)
+
+
+def _ns(entry: dict[str, Any], key: str, scale: int, where: str, *, default: Any = None,
+        minimum: float = 0) -> Any:
+    if key not in entry:
+        return default
+    value = require_number(entry[key], f"{where}.{key}", minimum=minimum)
+    return round(value * scale)
+
+
+def _parse_body(body: Any, where: str, tick_hz: int) -> tuple[Step, ...]:
+    if not isinstance(body, list) or not body:
+        raise ConfigError(f"{where}: must be a non-empty list of steps like {{compute_us = 100}}")
+    steps = []
+    for i, raw in enumerate(body):
+        at = f"{where}[{i}]"
+        if not isinstance(raw, dict) or len(raw) != 1:
+            raise ConfigError(f"{at}: each step is a table with one key, one of {', '.join(STEP_KINDS)}")
+        check_keys(raw, STEP_KINDS, at)
+        (kind, value), = raw.items()
+        steps.append(_parse_step(kind, value, at, tick_hz))
+    if not any(s.kind in ("delay", "take") or (s.kind == "compute" and s.arg > 0) for s in steps):
+        raise ConfigError(f"{where}: a body must consume time or block (compute_us > 0, delay_ms or take); "
+                          "otherwise it loops forever at one instant")
+    return tuple(steps)
+
+
+def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
+    if kind == "compute_us":
+        return Step("compute", round(require_number(value, f"{at}.compute_us", minimum=0) * NS_PER_US))
+    if kind == "delay_ms":
+        ms = require_number(value, f"{at}.delay_ms", minimum=0)
+        ticks = int(ms * tick_hz // 1000)  # pdMS_TO_TICKS truncates
+        if ticks < 1:
+            raise ConfigError(f"{at}.delay_ms: {ms!r} ms is less than one tick ({1000 / tick_hz:g} ms at "
+                              f"tick_hz={tick_hz}); use at least one tick")
+        return Step("delay", ticks)
+    if not isinstance(value, str) or not value:
+        raise ConfigError(f"{at}.{kind}: expected the name of a {'mutex' if kind in ('lock', 'unlock') else 'semaphore'}")
+    return Step(kind, value)
+
+
+# --------------------------------------------------------------------------- header
+
+
+def trace_header(taskset: TaskSet) -> dict[str, Any]:
+    """The header :func:`nodes.rtos.trace.write_trace` stores with the trace."""
+    tasks = {}
+    for task in taskset.tasks:
+        tasks[task.name] = {
+            "priority": task.priority,
+            "period_ns": task.period_ns,
+            "deadline_ns": task.deadline_ns,
+            "wcet_ns": task.wcet_ns if task.is_periodic else segment_wcet_ns(task),
+            "offset_ns": task.offset_ns,
+            "release": "timer" if task.is_periodic else release_kind(task),
+        }
+    return {"kernel": dict(taskset.kernel), "tasks": tasks}
+
+
+def release_kind(task: TaskSpec) -> str | None:
+    """"timer" (periodic), "delay" (body with a delay), "take" (body starting with a
+    take: released by the gives to that semaphore), or None (no release records)."""
+    if task.is_periodic:
+        return "timer"
+    steps = task.body or ()
+    if any(s.kind == "delay" for s in steps):
+        return "delay"
+    return "take" if steps and steps[0].kind == "take" else None
+
+
+def hyperperiod_ns(taskset: TaskSet) -> int | None:
+    periods = [t.period_ns for t in taskset.tasks if t.period_ns]
+    return math.lcm(*periods) if periods else None
+
+
+def default_duration_ns(taskset: TaskSet) -> int:
+    """Two hyperperiods of the periodic tasks after the last offset, at least 1 s, at most 60 s."""
+    hyper = hyperperiod_ns(taskset) or 0
+    offset = max(t.offset_ns for t in taskset.tasks)
+    return min(max(DEFAULT_DURATION_NS, offset + 2 * hyper), MAX_DEFAULT_DURATION_NS)
+
+
+# --------------------------------------------------------------------------- RTA model
+
+
+def _segments(task: TaskSpec) -> list[tuple[int, int]]:
+    """For a delay-released body: ``(compute_ns, following delay ticks)`` per job.
+
+    A job runs from the wake of one delay to the next delay call, cyclically
+    through the loop; the compute (and critical-section) time of each job and the
+    delay that ends it.
+    """
+    steps = list(task.body or ())
+    delays = [i for i, s in enumerate(steps) if s.kind == "delay"]
+    out = []
+    for k, d in enumerate(delays):
+        nxt = delays[(k + 1) % len(delays)]
+        span = steps[d + 1:nxt] if nxt > d else steps[d + 1:] + steps[:nxt]
+        out.append((sum(s.arg for s in span if s.kind == "compute"), steps[nxt].arg))
+    return out
+
+
+def segment_wcet_ns(task: TaskSpec) -> int | None:
+    segs = _segments(task)
+    return max(c for c, _ in segs) if segs else None
+
+
+def min_inter_release_ns(task: TaskSpec, tick_ns: int) -> int | None:
+    """Minimum time between two wakes of a delay-released body.
+
+    vTaskDelay(n) blocks for more than n−1 tick periods (reference §1.3) and the
+    job before it executes its compute first, so consecutive releases are at
+    least ``C_seg + (n−1)·tick`` apart: a sporadic task, which is how the
+    GP2D02's suspension is analysed safely (§3.4, segments as separate jobs).
+    The steps before the first delay (run once at start, or after the offset
+    delay) count as one more such segment.
+    """
+    segs = _segments(task)
+    if not segs:
+        return None
+    steps = list(task.body or ())
+    first = next(i for i, s in enumerate(steps) if s.kind == "delay")
+    prefix = (sum(s.arg for s in steps[:first] if s.kind == "compute"), steps[first].arg)
+    return min(c + (n - 1) * tick_ns for c, n in segs + [prefix]) or None
+
+
+def _critical_sections(task: TaskSpec, tick_ns: int) -> list[tuple[str, int]]:
+    """``(mutex, length_ns)`` for each lock..unlock in the body (delays inside count in full)."""
+    held: dict[str, int] = {}
+    out = []
+    for step in task.body or ():
+        if step.kind == "lock":
+            held[step.arg] = 0
+        elif step.kind == "unlock" and step.arg in held:
+            out.append((step.arg, held.pop(step.arg)))
+        elif step.kind in ("compute", "delay"):
+            cost = step.arg if step.kind == "compute" else step.arg * tick_ns
+            held = {m: t + cost for m, t in held.items()}
+    return out
+
+
+def _blocking_ns(task: TaskSpec, taskset: TaskSet) -> int:
+    ceilings: dict[str, int] = {}
+    for other in taskset.tasks:
+        for mutex, _ in _critical_sections(other, taskset.tick_ns):
+            ceilings[mutex] = max(ceilings.get(mutex, 0), other.priority)
+    lower = [(o.name, m, ceilings[m], length) for o in taskset.tasks if o.priority < task.priority
+             for m, length in _critical_sections(o, taskset.tick_ns)]
+    return pip_blocking_ns(task.priority, lower)
+
+
+def _rta_task(task: TaskSpec, taskset: TaskSet) -> RtaTask:
+    # the timer ISR's give can be delayed by every other ISR once: release jitter
+    isr_jitter = max(0, sum(x.cost_ns for x in interferers(taskset)) - _isr_cost_ns(taskset))
+    blocking = _blocking_ns(task, taskset)
+    if task.is_periodic:
+        return RtaTask(task.name, task.priority, task.wcet_ns or 0, task.period_ns, task.deadline_ns,
+                       jitter_ns=isr_jitter, blocking_ns=blocking)
+    waits = [s.arg for s in task.body or () if s.kind == "take"]
+    if waits or release_kind(task) != "delay":
+        return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0, None, task.deadline_ns)
+    return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0,
+                   min_inter_release_ns(task, taskset.tick_ns), task.deadline_ns, blocking_ns=blocking)
+
+
+def _isr_cost_ns(taskset: TaskSet) -> int:
+    return int(taskset.kernel.get("isr_entry_ns", 0)) + int(taskset.kernel.get("isr_exit_ns", 0))
+
+
+def interferers(taskset: TaskSet) -> list[Interferer]:
+    """The tick ISR and one timer ISR per periodic task, above every task priority."""
+    isr = _isr_cost_ns(taskset)
+    # tick_isr_ns is the whole SysTick handler, entry and exit included (KernelConfig)
+    out = [Interferer("tick", taskset.tick_ns, int(taskset.kernel.get("tick_isr_ns", 0)))]
+    out += [Interferer(timer_isr_name(t), t.period_ns, isr) for t in taskset.tasks if t.is_periodic]
+    return [x for x in out if x.cost_ns > 0]
+
+
+def analyse_taskset(taskset: TaskSet) -> dict[str, RtaResult]:
+    """The RTA bound of every task (``rta_ns=None`` where the analysis does not apply)."""
+    model = [_rta_task(t, taskset) for t in taskset.tasks]
+    results = response_times(model, interferers(taskset),
+                             context_switch_ns=int(taskset.kernel.get("context_switch_ns", 0)),
+                             time_slicing=bool(taskset.kernel.get("time_slicing", True)),
+                             tick_period_ns=taskset.tick_ns,
+                             releases_at_completion_interfere=True,
+                             idle_yields=bool(taskset.kernel.get("idle_should_yield", True)))
+    for spec, task in zip(taskset.tasks, model):
+        waits = [s.arg for s in spec.body or () if s.kind == "take"]
+        if waits and task.period_ns is None:
+            results[spec.name] = RtaResult(spec.name, None, f"waits on semaphore {waits[0]!r} (no arrival model)")
+    return results
+
+
+# --------------------------------------------------------------------------- kernel
+
+
+def timer_isr_name(task: TaskSpec) -> str:
+    return f"timer_{task.name}"
+
+
+def release_semaphore_name(task: TaskSpec) -> str:
+    return f"{task.name}_release"
+
+
+def build_kernel(taskset: TaskSet):
+    """A fresh :class:`nodes.rtos.Kernel` running the task set (not yet started)."""
+    from nodes import rtos
+
+    kernel = rtos.Kernel(rtos.KernelConfig(**taskset.kernel))
+    sems = {name: kernel.create_binary_semaphore(name) for name in taskset.semaphores()}
+    mutexes = {name: kernel.create_mutex(name) for name in taskset.mutexes()}
+    for task in taskset.tasks:
+        extra = {"stack_bytes": task.stack_bytes} if task.stack_bytes else {}
+        if task.is_periodic:
+            _add_periodic(kernel, task, extra)
+        else:
+            kernel.create_task(task.name, task.priority, body=_body_fn(task, sems, mutexes, taskset),
+                               release=_body_release(task, sems), **extra)
+    return kernel
+
+
+def _add_periodic(kernel, task: TaskSpec, extra: dict[str, Any]) -> None:
+    from nodes import rtos
+
+    sem = kernel.create_binary_semaphore(release_semaphore_name(task))
+    wcet_ns = task.wcet_ns or 0
+
+    def body():
+        while True:
+            yield rtos.take(sem)
+            yield rtos.compute(wcet_ns)
+
+    def isr():
+        yield rtos.give_from_isr(sem, yield_from_isr=True)
+
+    kernel.create_task(task.name, task.priority, body=body, release=sem, **extra)
+    isr_name = timer_isr_name(task)
+    kernel.create_interrupt(isr_name, nvic_priority=TIMER_NVIC_PRIORITY, handler=isr)
+    rtos.PeriodicTimer(kernel, isr_name, period_ns=task.period_ns, offset_ns=task.offset_ns, isr=isr_name)
+
+
+def _body_release(task: TaskSpec, sems: dict[str, Any]):
+    kind = release_kind(task)
+    if kind == "take":
+        return sems[(task.body or ())[0].arg]
+    return kind
+
+
+def _body_fn(task: TaskSpec, sems: dict[str, Any], mutexes: dict[str, Any], taskset: TaskSet):
+    from nodes import rtos
+
+    steps = task.body or ()
+    offset_ticks = -(-task.offset_ns // taskset.tick_ns)
+    calls = {
+        "compute": lambda arg: rtos.compute(arg),
+        "delay": lambda arg: rtos.delay(arg),
+        "take": lambda arg: rtos.take(sems[arg]),
+        "give": lambda arg: rtos.give(sems[arg]),
+        "lock": lambda arg: rtos.lock(mutexes[arg]),
+        "unlock": lambda arg: rtos.unlock(mutexes[arg]),
+    }
+
+    def body():
+        if offset_ticks:
+            yield rtos.delay(offset_ticks)
+        while True:
+            for step in steps:
+                yield calls[step.kind](step.arg)
+
+    return body
+
+
+def run_taskset(taskset: TaskSet, duration_ns: int) -> tuple[dict[str, Any], list]:
+    """Run the kernel alone for ``duration_ns``: ``(header, events)``."""
+    kernel = build_kernel(taskset)
+    kernel.run_until(duration_ns)
+    header = trace_header(taskset)
+    header["kernel"] = kernel.config.as_dict()
+    header["run"] = {"end_ns": duration_ns}
+    return header, list(kernel.trace)

@@ -1,0 +1,137 @@
+"""Exports read back: Perfetto JSON slices, VCD transitions, Gantt rows and PNG."""
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from vcd.reader import TokenKind, tokenize
+
+from nodes.rtos.analysis import execution_intervals, state_intervals
+from nodes.rtos.export_gantt import gantt_rows, render_gantt
+from nodes.rtos.export_perfetto import chrome_trace
+from nodes.rtos.export_vcd import write_vcd_stream
+from nodes.rtos.trace import TraceEvent as E
+from nodes.rtos.trace import write_trace
+
+ROOT = Path(__file__).resolve().parent.parent
+
+HEADER = {"kernel": {"tick_hz": 1000},
+          "tasks": {"hi": {"priority": 3, "deadline_ns": 100}, "lo": {"priority": 1, "deadline_ns": None}},
+          "run": {"end_ns": 2000}}
+# lo runs; the ISR releases hi which preempts lo; hi is interrupted by the ISR once more;
+# pins toggle meanwhile (a wire and a multi-valued integer)
+EVENTS = [
+    E(0, "task_create", "hi", 3), E(0, "task_create", "lo", 1),
+    E(0, "task_state", "hi", "blocked"), E(0, "task_state", "lo", "running"),
+    E(100, "isr_enter", "timer_hi"), E(100, "release", "hi"), E(100, "task_state", "hi", "ready"),
+    E(110, "isr_exit", "timer_hi"), E(110, "task_state", "lo", "ready"), E(110, "task_state", "hi", "running"),
+    E(150, "pin", "psoc.gp2d02_vin", 1), E(160, "pin", "psoc.pwm_duty_permille", 250),
+    E(200, "isr_enter", "timer_hi"), E(200, "release_lost", "hi"), E(207, "isr_exit", "timer_hi"),
+    E(400, "job_end", "hi"), E(400, "task_state", "hi", "blocked"), E(400, "task_state", "lo", "running"),
+    E(400, "pin", "psoc.gp2d02_vin", 0), E(400, "pin", "psoc.gp2d02_vin", 1), E(401, "pin", "psoc.gp2d02_vin", 0),
+    E(1500, "task_state", "lo", "blocked"),
+]
+
+
+def perfetto_slices(doc):
+    names = {e["tid"]: e["args"]["name"] for e in doc["traceEvents"] if e.get("name") == "thread_name"}
+    slices = {}
+    for e in doc["traceEvents"]:
+        if e["ph"] == "X":
+            start = round(e["ts"] * 1000)
+            slices.setdefault(names[e["tid"]], []).append((start, start + round(e["dur"] * 1000)))
+    return slices
+
+
+def test_perfetto_slices_reconstruct_execution_without_overlap():
+    doc = json.loads(json.dumps(chrome_trace(HEADER, EVENTS)))
+    assert doc["displayTimeUnit"] == "ns"
+    slices = perfetto_slices(doc)
+    for spans in slices.values():
+        spans.sort()
+        assert all(a_end <= b_start for (_, a_end), (b_start, _) in zip(spans, spans[1:]))
+    expected = {k: v for k, v in execution_intervals(HEADER, EVENTS).items() if v}
+    assert slices == expected
+    assert slices["hi"] == [(110, 200), (207, 400)]
+    instants = [(e["name"], e["ts"]) for e in doc["traceEvents"] if e["ph"] == "i"]
+    assert ("release", 0.1) in instants and ("release lost", 0.2) in instants
+    assert ("deadline miss", 0.2) in instants  # released at 100, due 200, done at 400
+    assert len({e["tid"] for e in doc["traceEvents"] if e["ph"] == "X"}) == 3
+
+
+def test_perfetto_window_clips_slices():
+    slices = perfetto_slices(chrome_trace(HEADER, EVENTS, window_ns=(150, 300)))
+    assert slices == {"hi": [(150, 200), (207, 300)], "timer_hi": [(200, 207)]}
+
+
+def read_vcd(text):
+    """{reference path: [(t, value)]} from pyvcd's tokenizer."""
+    scopes, ids, changes, t = [], {}, {}, 0
+    for tok in tokenize(io.BytesIO(text.encode())):
+        if tok.kind is TokenKind.SCOPE:
+            scopes.append(tok.data.ident)
+        elif tok.kind is TokenKind.UPSCOPE:
+            scopes.pop()
+        elif tok.kind is TokenKind.VAR:
+            ids[tok.data.id_code] = ".".join(scopes + [tok.data.reference])
+        elif tok.kind is TokenKind.CHANGE_TIME:
+            t = tok.data
+        elif tok.kind in (TokenKind.CHANGE_SCALAR, TokenKind.CHANGE_VECTOR, TokenKind.CHANGE_STRING):
+            changes.setdefault(ids[tok.data.id_code], []).append((t, tok.data.value))
+        elif tok.kind is TokenKind.TIMESCALE:
+            magnitude, unit = tok.data.magnitude, tok.data.unit
+            assert (getattr(magnitude, "value", magnitude), getattr(unit, "value", unit)) == (1, "ns")
+    return changes
+
+
+def test_vcd_round_trip_transitions():
+    out = io.StringIO()
+    write_vcd_stream(out, HEADER, EVENTS)
+    changes = read_vcd(out.getvalue())
+    running = [(t, int(v)) for t, v in changes["tasks.hi.running"]]
+    assert running == [(0, 0), (110, 1), (200, 0), (207, 1), (400, 0)]
+    assert [(t, int(v)) for t, v in changes["isrs.timer_hi.active"]] == [(0, 0), (100, 1), (110, 0), (200, 1), (207, 0)]
+    states = changes["tasks.lo.state"]
+    assert [s for _, s in states if s] == [s for _, _, s in state_intervals(HEADER, EVENTS)["lo"]]
+    # 0 → 1 at 400 collapses to the last value at that instant (no zero-width glitch)
+    assert [(t, int(v)) for t, v in changes["pins.psoc.gp2d02_vin"]] == [(0, 0), (150, 1), (401, 0)]
+    assert [(t, int(v)) for t, v in changes["pins.psoc.pwm_duty_permille"]] == [(0, 0), (160, 250)]
+
+
+def test_gantt_rows_and_png(tmp_path):
+    rows = dict(gantt_rows(HEADER, EVENTS, (100, 500)))
+    assert list(rows) == ["timer_hi", "hi", "lo"]
+    assert (110, 200, "running") in rows["hi"] and (200, 207, "ready") in rows["hi"]
+    assert (110, 400, "ready") in rows["lo"]
+    png = tmp_path / "gantt.png"
+    render_gantt(png, HEADER, EVENTS, window_ns=(0, 1000))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def run_trace_cli(*args):
+    return subprocess.run([str(Path(sys.executable).with_name("axebot")), "trace", *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_trace_cli_exports_next_to_the_run_trace(tmp_path):
+    write_trace(tmp_path / "psoc_trace.msgpack", HEADER, EVENTS)
+    for fmt, suffix in (("perfetto", ".json"), ("vcd", ".vcd"), ("png", ".png")):
+        done = run_trace_cli(str(tmp_path), "--format", fmt, "--window", "0:0.5")
+        assert done.returncode == 0, done.stderr
+        assert (tmp_path / f"psoc_trace{suffix}").stat().st_size > 0
+    doc = json.loads((tmp_path / "psoc_trace.json").read_text())
+    assert perfetto_slices(doc)["hi"] == [(110, 200), (207, 400)]
+
+
+def test_trace_cli_bad_input_is_one_line_exit_2(tmp_path):
+    missing = run_trace_cli(str(tmp_path), "--format", "vcd")
+    (tmp_path / "psoc_trace.msgpack").write_bytes(b"\x93garbage")
+    garbage = run_trace_cli(str(tmp_path), "--format", "vcd")
+    write_trace(tmp_path / "psoc_trace.msgpack", HEADER, EVENTS)
+    bad_window = run_trace_cli(str(tmp_path), "--format", "png", "--window", "5:1")
+    for done, needle in ((missing, "no trace found"), (garbage, "cannot read"), (bad_window, "START_MS < END_MS")):
+        assert done.returncode == 2, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+        assert needle in done.stderr

@@ -1,0 +1,103 @@
+"""`axebot schedule` as a real subprocess: JSON report, exports, bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nodes.rtos.analysis import analyse
+from nodes.rtos.trace import read_trace
+
+ROOT = Path(__file__).resolve().parent.parent
+TABLE2 = ROOT / "scenarios" / "table2.toml"
+AXEBOT = Path(sys.executable).with_name("axebot")
+TASK_KEYS = {"releases", "response_us", "jitter_us", "preemptions", "deadline_misses",
+             "lost_releases", "rta_us"}
+
+
+@pytest.fixture(scope="module")
+def axebot():
+    assert AXEBOT.exists(), "install the package (pip install -e .) for the axebot command"
+    return [str(AXEBOT)]
+
+
+def schedule(axebot, *args):
+    return subprocess.run([*axebot, "schedule", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def table2_report(axebot):
+    done = schedule(axebot, TABLE2, "--json")
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_json_report_has_every_key(table2_report):
+    assert set(table2_report["tasks"]) == {"kinematic", "motor", "distance", "compass", "accelerometer", "uart"}
+    for task in table2_report["tasks"].values():
+        assert TASK_KEYS <= set(task)
+        assert set(task["response_us"]) == {"min", "mean", "max"}
+    assert 0 < table2_report["utilisation"] < 1
+    assert table2_report["duration_us"] == 1_000_000  # default: 1 s (hyperperiod 50 ms × 2 is shorter)
+
+
+def test_table2_meets_every_deadline_within_the_rta_bounds(table2_report):
+    tasks = table2_report["tasks"]
+    assert all(t["deadline_misses"] == 0 and t["lost_releases"] == 0 for t in tasks.values())
+    assert tasks["kinematic"]["releases"] == 20 and tasks["motor"]["releases"] == 100
+    for name, task in tasks.items():
+        assert task["rta_us"] is not None, name
+        assert task["response_us"]["max"] <= task["rta_us"], name
+    assert tasks["distance"]["rta_us"] <= 10_000  # the GP2D02 pulse train limit (§5)
+
+
+def test_table_and_exports(axebot, tmp_path, table2_report):
+    files = {"--trace": tmp_path / "t.msgpack", "--vcd": tmp_path / "t.vcd", "--gantt": tmp_path / "t.png"}
+    args = [TABLE2, "--duration", "0.2", "--window", "0:100"]
+    for flag, path in files.items():
+        args += [flag, path]
+    done = schedule(axebot, *args)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    assert "RTA ms" in lines[0] and any(line.startswith("kinematic") for line in lines)
+    assert all(path.stat().st_size > 0 for path in files.values())
+    header, events = read_trace(files["--trace"])
+    saved = analyse(header, events).to_json()
+    assert saved["duration_us"] == 200_000
+    assert saved["tasks"]["motor"]["releases"] == 20
+    assert files["--vcd"].read_text().startswith("$date")
+
+
+BAD_FILES = {
+    "unknown key": ('[kernel]\ntick_hz = 1000\n[[task]]\nname = "a"\npriority = 1\nperiod_ms = 10\nwcet_uss = 5\n',
+                    "did you mean 'wcet_us'"),
+    "both kinds": ('[[task]]\nname = "a"\npriority = 1\nperiod_ms = 10\nwcet_us = 5\nbody = [{compute_us = 1}]\n',
+                   "either period_ms"),
+    "bad step": ('[[task]]\nname = "a"\npriority = 1\nbody = [{compute = 1}]\n', "did you mean 'compute_us'"),
+    "bad number": ('[[task]]\nname = "a"\npriority = "high"\nbody = [{compute_us = 1}]\n', "priority"),
+    "short delay": ('[[task]]\nname = "a"\npriority = 1\nbody = [{delay_ms = 0.5}]\n', "less than one tick"),
+    "not toml": ("[[task]\nname=", "task.toml"),
+    "too much SRAM": ('[[task]]\nname = "a"\npriority = 1\nperiod_ms = 10\nwcet_us = 5\nstack_bytes = 70000\n',
+                      "a"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_FILES))
+def test_bad_taskset_is_one_line_and_exit_2(axebot, tmp_path, case):
+    text, needle = BAD_FILES[case]
+    path = tmp_path / "task.toml"
+    path.write_text(text)
+    done = schedule(axebot, path, "--json")
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    err = done.stderr.strip().splitlines()
+    assert len(err) == 1, done.stderr
+    assert needle in err[0]
+
+
+def test_missing_file_and_bad_duration(axebot, tmp_path):
+    for args in ([tmp_path / "nope.toml"], [TABLE2, "--duration", "-1"]):
+        done = schedule(axebot, *args)
+        assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
