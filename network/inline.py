@@ -15,6 +15,7 @@ from network.can.recorder import BusRecorder
 from network.conductor import Conductor, ConductorConfig, Pacer, run_settings
 from network.host import InlineTransport
 from network.media import Media
+from network.scenario import check_keys, section
 from nodes.mbed.gateway import MbedGateway
 from nodes.netpc.agent import NetpcAgent
 from nodes.psoc.node import PsocNode
@@ -26,9 +27,14 @@ def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
             MbedGateway(scenario, run_dir), NetpcAgent(scenario, run_dir)]
 
 
+SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report")
+
+
 def check_scenario(scenario: dict[str, Any]) -> None:
     """Build every model once, so a bad scenario is refused before any process starts."""
     import tempfile
+    check_keys(scenario, SCENARIO_SECTIONS, "scenario")
+    check_keys(section(scenario, "report"), ("transient_s",), "report")
     with tempfile.TemporaryDirectory() as tmp:
         Media(scenario, run_settings(scenario)["seed"])
         for participant in build_participants(scenario, Path(tmp)):

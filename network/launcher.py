@@ -211,8 +211,10 @@ class Network:
             failed = self._wait_ready(watcher)
             if failed:
                 return self._fail(failed, "did not become ready", say)
+            pty_file = self.run_dir / "uart_pty"
             runs.update_run(self.run_dir, state="running",
-                            pids={role: proc.pid for role, proc in self.procs.items()})
+                            pids={role: proc.pid for role, proc in self.procs.items()},
+                            uart_pty=pty_file.read_text().strip() if pty_file.exists() else None)
             info = runs.read_run(self.run_dir).data
             say(f"axebot: run {self.run_id} up ({self.scenario.get('name')}, "
                 f"speed {'max' if self.speed is None else self.speed}"

@@ -57,16 +57,22 @@ class PlantNode(Participant):
         self.plant.advance_to(t_ns)
 
     def _apply(self, t_ns: int, name: str, value: Any) -> None:
-        if name == "bridge":
-            wheel, duty, direction, brake = value
-            self.plant.set_bridge(wheel, duty, direction, brake)
-        elif name == "gp2d02_start":
-            self.plant.gp2d02_latch(value, t_ns)
-        elif name == "cmps03_write":
-            self.plant.cmps03_write(*value)
-        else:
+        """One pin change from the PSoC; a malformed one is counted and ignored."""
+        try:
+            if name == "bridge":
+                wheel, duty, direction, brake = value
+                self.plant.set_bridge(wheel, duty, direction, brake)
+            elif name == "gp2d02_start":
+                # all eight Vin inputs share one PSoC pin: every sensor starts at once
+                for i in (range(8) if value == "all" else (value,)):
+                    self.plant.gp2d02_latch(i, t_ns)
+            elif name == "cmps03_write":
+                self.plant.cmps03_write(*value)
+            else:
+                raise ValueError(f"unknown signal {name!r}")
+        except (ValueError, TypeError) as err:
             self.ignored_signals += 1
-            log.warning("t=%d ns: unknown signal %r ignored", t_ns, name)
+            log.warning("t=%d ns: signal %r ignored: %s", t_ns, name, err)
 
     def sensor_frame(self) -> dict[str, Any]:
         p = self.plant

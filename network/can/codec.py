@@ -29,7 +29,10 @@ def database() -> Database:
 def encode(message_name: str, signals: dict[str, Any], timestamp: float = 0.0) -> can.Message:
     """A python-can Message for ``message_name`` (raises ValueError out of range)."""
     spec = database().get_message_by_name(message_name)
-    data = spec.encode(signals, scaling=True, strict=True)
+    try:
+        data = spec.encode(signals, scaling=True, strict=True)
+    except cantools.database.errors.EncodeError as err:
+        raise ValueError(f"{message_name}: {err}") from None
     return can.Message(arbitration_id=spec.frame_id, is_extended_id=spec.is_extended_frame,
                        data=data, timestamp=timestamp)
 

@@ -20,10 +20,16 @@ SCHEMAS: dict[str, dict[str, tuple[type, ...]]] = {
     # NetPC -> mbed
     "goal": {"x_m": _NUM, "y_m": _NUM, "theta_rad": _NUM, "seq": (int,)},
     "stop": {"seq": (int,)},
+    "trajectory": {"radius_m": _NUM, "omega_radps": _NUM, "theta_rad": _NUM, "seq": (int,)},
+    "gains": {"kp": _NUM, "ki": _NUM, "wheel_kp": _NUM, "wheel_ki": _NUM, "seq": (int,)},
     # mbed -> NetPC
     "odometry": {"x_m": _NUM, "y_m": _NUM, "theta_rad": _NUM, "seq": (int,), "t_can_ns": (int,)},
     "wheel_speeds": {"wheel_radps": (list,), "t_can_ns": (int,)},
     "psoc_status": {"signals": (dict,), "t_can_ns": (int,)},
+    "ranges": {"raw": (list,), "t_can_ns": (int,)},
+    "compass_accel": {"bearing_deg": _NUM, "accel_g": (list,), "compass_ok": (int,), "t_can_ns": (int,)},
+    "task_stats": {"task": (int,), "releases": (int,), "max_response_us": _NUM, "deadline_misses": (int,),
+                   "lost_releases": (int,), "t_can_ns": (int,)},
     "mbed_heartbeat": {"counter": (int,), "can_frames_bridged": (int,), "can_frames_rejected": (int,),
                        "eth_rejected": (int,)},
 }

@@ -25,7 +25,7 @@ from network.window import CAN, ETH, Envelope
 log = logging.getLogger(__name__)
 MBED_KEYS = ("gateway_latency_us", "heartbeat_ms")
 
-# CAN frame name -> (Ethernet type, converter)
+# CAN frame name -> (Ethernet type, converter of the decoded signals)
 _UPLINK = {
     "OdometryPose": ("odometry", lambda s, t: {"x_m": s["x"], "y_m": s["y"], "theta_rad": s["theta"],
                                               "seq": int(s["seq"]), "t_can_ns": t}),
@@ -33,6 +33,24 @@ _UPLINK = {
                                                   "t_can_ns": t}),
     "PsocStatus": ("psoc_status", lambda s, t: {"signals": {k: float(v) for k, v in s.items()},
                                                 "t_can_ns": t}),
+    "Ranges": ("ranges", lambda s, t: {"raw": [int(s[f"range{i}"]) for i in range(1, 9)], "t_can_ns": t}),
+    "CompassAccel": ("compass_accel", lambda s, t: {"bearing_deg": s["bearing"],
+                                                    "accel_g": [s["accel_x"], s["accel_y"]],
+                                                    "compass_ok": int(s["compass_ok"]), "t_can_ns": t}),
+    "TaskStats": ("task_stats", lambda s, t: {"task": int(s["task"]), "releases": int(s["releases"]),
+                                              "max_response_us": s["max_response"],
+                                              "deadline_misses": int(s["deadline_misses"]),
+                                              "lost_releases": int(s["lost_releases"]), "t_can_ns": t}),
+}
+
+# Ethernet type -> (CAN frame name, converter of the message fields)
+_DOWNLINK = {
+    "goal": ("GoalPose", lambda m: {"x": m["x_m"], "y": m["y_m"], "theta": m["theta_rad"]}),
+    "stop": ("Stop", lambda m: {"reason": 1}),
+    "trajectory": ("TrajectoryCircle", lambda m: {"radius": m["radius_m"], "omega": m["omega_radps"],
+                                                  "theta": m["theta_rad"]}),
+    "gains": ("SetGains", lambda m: {"kp": m["kp"], "ki": m["ki"], "wheel_kp": m["wheel_kp"],
+                                     "wheel_ki": m["wheel_ki"]}),
 }
 
 
@@ -91,12 +109,15 @@ class MbedGateway(Participant):
             self.eth_rejected += 1
             log.warning("t=%d ns: dropped Ethernet message: %s", self.now_ns, err)
             return
-        if msg["type"] == "goal":
-            frame = codec.encode("GoalPose", {"x": msg["x_m"], "y": msg["y_m"], "theta": msg["theta_rad"]})
-        elif msg["type"] == "stop":
-            frame = codec.encode("Stop", {"reason": 1})
-        else:
+        if msg["type"] not in _DOWNLINK:
             self.eth_rejected += 1
+            return
+        name, convert = _DOWNLINK[msg["type"]]
+        try:
+            frame = codec.encode(name, convert(msg))
+        except ValueError as err:      # outside what the frame carries
+            self.eth_rejected += 1
+            log.warning("t=%d ns: %s does not fit %s: %s", self.now_ns, msg["type"], name, err)
             return
         self.bus.send(frame)
         self.bridged += 1

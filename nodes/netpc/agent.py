@@ -22,24 +22,46 @@ from nodes.netpc.goals import validate_goal
 from nodes.netpc.telemetry import TelemetryLog
 
 log = logging.getLogger(__name__)
-MISSION_KEYS = ("at_s", "goal")
+TASK_NAMES = {0: "kinematic", 1: "motor", 2: "distance", 3: "compass", 4: "accelerometer", 5: "uart"}
+MISSION_KEYS = ("at_s", "goal", "trajectory", "stop")
+TRAJECTORY_KEYS = ("radius_m", "omega_radps", "theta_rad")
 
 
-def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, tuple[float, float, float]]]:
-    """``[[mission]]`` entries: ``at_s`` (virtual time) and ``goal = [x, y, theta]``."""
+def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, str, dict[str, Any]]]:
+    """``[[mission]]`` steps at virtual time ``at_s``: ``goal = [x, y, theta]``,
+    ``trajectory = {radius_m, omega_radps, theta_rad}`` (the §6.2 circle) or ``stop = true``."""
     steps = []
     for i, step in enumerate(scenario.get("mission", [])):
         where = f"mission[{i}]"
         check_keys(step, MISSION_KEYS, where)
-        at_s = require_number(step.get("at_s", 0.0), f"{where}.at_s", minimum=0)
-        goal = step.get("goal")
-        if not isinstance(goal, list) or len(goal) != 3:
-            raise ConfigError(f"{where}.goal: expected [x_m, y_m, theta_rad]")
-        try:
-            steps.append((int(round(at_s * 1e9)), validate_goal(*goal)))
-        except UserError as err:
-            raise ConfigError(f"{where}: {err}") from None
-    return sorted(steps)
+        at_ns = int(round(require_number(step.get("at_s", 0.0), f"{where}.at_s", minimum=0) * 1e9))
+        kinds = [k for k in ("goal", "trajectory", "stop") if k in step]
+        if len(kinds) != 1:
+            raise ConfigError(f"{where}: give exactly one of goal, trajectory, stop")
+        if "goal" in step:
+            goal = step["goal"]
+            if not isinstance(goal, list) or len(goal) != 3:
+                raise ConfigError(f"{where}.goal: expected [x_m, y_m, theta_rad]")
+            try:
+                x, y, theta = validate_goal(*goal)
+            except UserError as err:
+                raise ConfigError(f"{where}: {err}") from None
+            steps.append((at_ns, "goal", {"x_m": x, "y_m": y, "theta_rad": theta}))
+        elif "trajectory" in step:
+            traj = step["trajectory"]
+            if not isinstance(traj, dict):
+                raise ConfigError(f"{where}.trajectory: expected a table {{radius_m, omega_radps, theta_rad}}")
+            check_keys(traj, TRAJECTORY_KEYS, f"{where}.trajectory")
+            steps.append((at_ns, "trajectory", {
+                "radius_m": float(require_number(traj.get("radius_m"), f"{where}.trajectory.radius_m",
+                                                 minimum=0, maximum=65.535)),
+                "omega_radps": float(require_number(traj.get("omega_radps"), f"{where}.trajectory.omega_radps",
+                                                    minimum=-3.2768, maximum=3.2767)),
+                "theta_rad": float(require_number(traj.get("theta_rad", 0.0), f"{where}.trajectory.theta_rad",
+                                                  minimum=-32.768, maximum=32.767))}))
+        else:
+            steps.append((at_ns, "stop", {}))
+    return sorted(steps, key=lambda s: s[0])
 
 
 class NetpcAgent(Participant):
@@ -54,10 +76,11 @@ class NetpcAgent(Participant):
         self._seq = 0
         self.t_ns = 0
         self.rejected = 0
-        self.latest: dict[str, Any] = {"odometry": None, "wheel_speeds": None, "psoc_status": None,
-                                       "mbed_heartbeat": None}
+        self.latest: dict[str, Any] = {kind: None for kind in schema.SCHEMAS}
         self.last_seen_ns: dict[str, int] = {}
+        self.task_stats: dict[int, dict[str, Any]] = {}
         self.goal: tuple[float, float, float] | None = None
+        self.last_command: dict[str, Any] | None = None
 
     def external_input(self, request: dict[str, Any]) -> dict[str, Any]:
         if request.get("cmd") != "goal":
@@ -74,21 +97,22 @@ class NetpcAgent(Participant):
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
         out: list[Envelope] = []
         while self.mission and self.mission[0][0] < t_end_ns:
-            at_ns, goal = self.mission.pop(0)
-            out.append(self._goal_message(max(at_ns, t_start_ns), goal))
+            at_ns, kind, fields = self.mission.pop(0)
+            out.append(self._command(max(at_ns, t_start_ns), kind, fields))
         for goal in self._queued:
-            out.append(self._goal_message(t_start_ns, goal))
+            out.append(self._command(t_start_ns, "goal", dict(zip(("x_m", "y_m", "theta_rad"), goal))))
         self._queued.clear()
         for env in inbox:
             self._receive(env)
         self.t_ns = t_end_ns
         return out
 
-    def _goal_message(self, t_ns: int, goal: tuple[float, float, float]) -> Envelope:
+    def _command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> Envelope:
         self._seq += 1
-        self.goal = goal
-        x, y, theta = goal
-        data = schema.encode("goal", x_m=x, y_m=y, theta_rad=theta, seq=self._seq)
+        if kind == "goal":
+            self.goal = (fields["x_m"], fields["y_m"], fields["theta_rad"])
+        self.last_command = {"type": kind, **fields}
+        data = schema.encode(kind, seq=self._seq, **fields)
         return Envelope(t_ns, ETH, ["netpc", "mbed", data])
 
     def _receive(self, env: Envelope) -> None:
@@ -106,11 +130,16 @@ class NetpcAgent(Participant):
             self.telemetry.odometry(env.t_ns, msg)
         elif kind == "wheel_speeds":
             self.telemetry.wheels = tuple(msg["wheel_radps"])
+        elif kind == "task_stats":
+            with self._lock:
+                self.task_stats[msg["task"]] = {k: msg[k] for k in ("releases", "max_response_us",
+                                                                     "deadline_misses", "lost_releases")}
 
     def status(self) -> dict[str, Any]:
         with self._lock:
             latest = dict(self.latest)
             seen = dict(self.last_seen_ns)
+            stats = dict(self.task_stats)
         odo = latest["odometry"]
         return {
             "t_virtual_s": self.t_ns / 1e9,
@@ -123,6 +152,11 @@ class NetpcAgent(Participant):
             {k: v for k, v in latest["mbed_heartbeat"].items() if k not in ("v", "type")},
             "last_seen_s": {k: v / 1e9 for k, v in seen.items()},
             "ethernet_rejected": self.rejected,
+            "last_command": self.last_command,
+            "ranges_raw": None if latest["ranges"] is None else latest["ranges"]["raw"],
+            "compass_accel": None if latest["compass_accel"] is None else
+            {k: latest["compass_accel"][k] for k in ("bearing_deg", "accel_g", "compass_ok")},
+            "psoc_task_stats": {TASK_NAMES.get(i, str(i)): v for i, v in sorted(stats.items())},
         }
 
     def close(self) -> None:

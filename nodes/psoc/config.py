@@ -1,7 +1,7 @@
 """The PSoC firmware's build-time constants, read from the scenario's [psoc] tables.
 
-What a PSoC Creator project would fix in its headers (task table, gains,
-periods, geometry the firmware assumes, peripheral widths) is data here; a
+What a PSoC Creator project fixes in its headers (task table, gains, periods,
+the geometry the firmware assumes, peripheral settings) is data here; a
 misspelt key is refused with the known keys beside it.
 """
 
@@ -17,11 +17,21 @@ from nodes.rtos import KernelConfig
 PSOC_TABLES = ("kernel", "control", "tasks", "isr", "peripherals")
 KERNEL_KEYS = tuple(KernelConfig.__dataclass_fields__)
 CONTROL_KEYS = ("t_c_ms", "t_m_ms", "kp", "ki", "wheel_kp", "wheel_ki", "wheel_limit_radps",
-                "wheel_radius_m", "wheel_base_m", "encoder_counts_per_rev", "battery_v")
-TASK_KEYS = ("priority", "stack_bytes", "cost_us")
+                "wheel_radius_m", "wheel_base_m", "encoder_counts_per_rev", "battery_v", "can_watchdog_ms")
+COMMON_TASK_KEYS = ("priority", "stack_bytes", "cost_us")
+TASK_EXTRA_KEYS = {
+    "kinematic": (),
+    "motor": (),
+    "distance": ("start_us", "clock_half_period_us", "finish_us", "delay_ticks", "idle_ticks"),
+    "compass": ("period_ms", "timeout_ms"),
+    "accelerometer": ("period_ms", "zero_g_v", "sensitivity_v_per_g"),
+    "uart": ("period_ms",),
+}
+FIRMWARE_TASKS = tuple(TASK_EXTRA_KEYS)
 ISR_KEYS = ("nvic_priority", "cost_us")
-PERIPHERAL_KEYS = ("quaddec_bits", "can_rx_fifo", "pwm_period_counts")
-FIRMWARE_TASKS = ("kinematic", "motor")
+PERIPHERAL_KEYS = ("quaddec_bits", "can_rx_fifo", "pwm_period_counts", "adc_bits", "adc_vref_v",
+                   "adc_conversion_us", "i2c_speed_hz", "uart_baud", "uart_tx_buffer_bytes",
+                   "gp2d02_conversion_ms")
 
 
 @dataclass(frozen=True)
@@ -30,6 +40,44 @@ class TaskSpec:
     priority: int
     stack_bytes: int
     cost_ns: int
+
+
+@dataclass(frozen=True)
+class DistanceSpec:
+    start_ns: int
+    clock_half_ns: int
+    finish_ns: int
+    delay_ticks: int
+    idle_ticks: int
+
+
+@dataclass(frozen=True)
+class PeriodicSpec:
+    period_ticks: int
+    timeout_ticks: int
+    cost_ns: int
+
+
+@dataclass(frozen=True)
+class AccelerometerSpec:
+    period_ticks: int
+    cost_ns: int
+    zero_g_v: float
+    sensitivity_v_per_g: float
+
+
+@dataclass(frozen=True)
+class Peripherals:
+    quaddec_bits: int
+    can_rx_fifo: int
+    pwm_period_counts: int
+    adc_bits: int
+    adc_vref_v: float
+    adc_conversion_ns: int
+    i2c_speed_hz: int
+    uart_baud: int
+    uart_tx_buffer_bytes: int
+    gp2d02_conversion_ns: int
 
 
 @dataclass(frozen=True)
@@ -46,12 +94,15 @@ class PsocConfig:
     wheel_base_m: float
     encoder_counts_per_rev: int
     battery_v: float
+    can_watchdog_ns: int
     tasks: dict[str, TaskSpec]
+    distance: DistanceSpec
+    compass: PeriodicSpec
+    accelerometer: AccelerometerSpec
+    uart: PeriodicSpec
     isr_nvic_priority: int
     isr_cost_ns: int
-    quaddec_bits: int
-    can_rx_fifo: int
-    pwm_period_counts: int
+    peripherals: Peripherals
 
     @property
     def tick_period_ns(self) -> int:
@@ -62,12 +113,31 @@ def _ns(us: float) -> int:
     return int(round(us * 1000))
 
 
-def _vec3(value: Any, where: str) -> tuple[float, float, float]:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value] * 3
-    if not isinstance(value, list) or len(value) != 3:
-        raise ConfigError(f"{where}: expected a number or [x, y, theta] (the diagonal of the gain matrix)")
-    return tuple(float(require_number(v, where, minimum=0)) for v in value)
+class _Table:
+    """Typed reads of one TOML table, every error naming its key."""
+
+    def __init__(self, table: dict[str, Any], where: str, keys: tuple[str, ...]) -> None:
+        check_keys(table, keys, where)
+        self.table, self.where = table, where
+
+    def num(self, key: str, default: Any, **kw: Any) -> float:
+        return require_number(self.table.get(key, default), f"{self.where}.{key}", **kw)
+
+    def int(self, key: str, default: Any, **kw: Any) -> int:
+        return int(self.num(key, default, integer=True, **kw))
+
+    def vec3(self, key: str, default: float) -> tuple[float, float, float]:
+        value = self.table.get(key, default)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value] * 3
+        if not isinstance(value, list) or len(value) != 3:
+            raise ConfigError(f"{self.where}.{key}: expected a number or [x, y, theta] "
+                              "(the diagonal of the gain matrix)")
+        return tuple(float(require_number(v, f"{self.where}.{key}", minimum=0)) for v in value)
+
+
+def _ticks(ms: float, kernel: KernelConfig) -> int:
+    return max(1, round(ms * 1_000_000 / kernel.tick_period_ns))
 
 
 def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
@@ -76,52 +146,55 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     kernel_table = psoc.get("kernel", {})
     check_keys(kernel_table, KERNEL_KEYS, "psoc.kernel")
     kernel = KernelConfig(**kernel_table)
-    c = psoc.get("control", {})
-    check_keys(c, CONTROL_KEYS, "psoc.control")
-
-    def num(key: str, default: float, **kw: Any) -> float:
-        return require_number(c.get(key, default), f"psoc.control.{key}", **kw)
-
+    c = _Table(psoc.get("control", {}), "psoc.control", CONTROL_KEYS)
     tasks_table = psoc.get("tasks", {})
     check_keys(tasks_table, FIRMWARE_TASKS, "psoc.tasks")
-    tasks = {}
-    for name in FIRMWARE_TASKS:
-        t = tasks_table.get(name)
-        if t is None:
+    rows = {}
+    for name, extra in TASK_EXTRA_KEYS.items():
+        if name not in tasks_table:
             raise ConfigError(f"psoc.tasks.{name}: missing (every task of the firmware needs a row)")
-        check_keys(t, TASK_KEYS, f"psoc.tasks.{name}")
-        tasks[name] = TaskSpec(
-            name,
-            int(require_number(t.get("priority"), f"psoc.tasks.{name}.priority", minimum=1,
-                               maximum=kernel.max_priorities - 1, integer=True)),
-            int(require_number(t.get("stack_bytes", 512), f"psoc.tasks.{name}.stack_bytes", minimum=128,
-                               integer=True)),
-            _ns(require_number(t.get("cost_us", 0), f"psoc.tasks.{name}.cost_us", minimum=0)))
-    isr = psoc.get("isr", {})
-    check_keys(isr, ISR_KEYS, "psoc.isr")
-    per = psoc.get("peripherals", {})
-    check_keys(per, PERIPHERAL_KEYS, "psoc.peripherals")
-    t_c_ns = _ns(num("t_c_ms", 50, minimum=1) * 1000)
-    t_m_ns = _ns(num("t_m_ms", 10, minimum=1) * 1000)
+        rows[name] = _Table(tasks_table[name], f"psoc.tasks.{name}", COMMON_TASK_KEYS + extra)
+    tasks = {name: TaskSpec(name, t.int("priority", None, minimum=0, maximum=kernel.max_priorities - 1),
+                            t.int("stack_bytes", 512, minimum=128), _ns(t.num("cost_us", 0, minimum=0)))
+             for name, t in rows.items()}
+    t_c_ns = _ns(c.num("t_c_ms", 50, minimum=1) * 1000)
+    t_m_ns = _ns(c.num("t_m_ms", 10, minimum=1) * 1000)
     if t_m_ns > t_c_ns:
         raise ConfigError(f"psoc.control: T_M = {t_m_ns / 1e6:g} ms must not exceed T_C = {t_c_ns / 1e6:g} ms (§5)")
+    d, cp, ac, ua = rows["distance"], rows["compass"], rows["accelerometer"], rows["uart"]
+    isr = _Table(psoc.get("isr", {}), "psoc.isr", ISR_KEYS)
+    per = _Table(psoc.get("peripherals", {}), "psoc.peripherals", PERIPHERAL_KEYS)
     return PsocConfig(
         kernel=kernel, t_c_ns=t_c_ns, t_m_ns=t_m_ns,
-        kp=_vec3(c.get("kp", 3.0), "psoc.control.kp"), ki=_vec3(c.get("ki", 0.002), "psoc.control.ki"),
-        wheel_kp=float(num("wheel_kp", 0.239, minimum=0)), wheel_ki=float(num("wheel_ki", 0.051, minimum=0)),
-        wheel_limit_radps=float(num("wheel_limit_radps", 45.0, minimum=0.1)),
-        wheel_radius_m=float(num("wheel_radius_m", 0.025, minimum=0.001)),
-        wheel_base_m=float(num("wheel_base_m", 0.080, minimum=0.001)),
-        encoder_counts_per_rev=int(num("encoder_counts_per_rev", 1216, minimum=1, integer=True)),
-        battery_v=float(num("battery_v", 7.2, minimum=0.1)),
+        kp=c.vec3("kp", 3.0), ki=c.vec3("ki", 0.002),
+        wheel_kp=float(c.num("wheel_kp", 0.239, minimum=0)), wheel_ki=float(c.num("wheel_ki", 0.051, minimum=0)),
+        wheel_limit_radps=float(c.num("wheel_limit_radps", 45.0, minimum=0.1)),
+        wheel_radius_m=float(c.num("wheel_radius_m", 0.025, minimum=0.001)),
+        wheel_base_m=float(c.num("wheel_base_m", 0.080, minimum=0.001)),
+        encoder_counts_per_rev=c.int("encoder_counts_per_rev", 1216, minimum=1),
+        battery_v=float(c.num("battery_v", 7.2, minimum=0.1)),
+        can_watchdog_ns=_ns(c.num("can_watchdog_ms", 200, minimum=1) * 1000),
         tasks=tasks,
-        isr_nvic_priority=int(require_number(isr.get("nvic_priority", 5), "psoc.isr.nvic_priority",
-                                             minimum=0, maximum=7, integer=True)),
-        isr_cost_ns=_ns(require_number(isr.get("cost_us", 0), "psoc.isr.cost_us", minimum=0)),
-        quaddec_bits=int(require_number(per.get("quaddec_bits", 16), "psoc.peripherals.quaddec_bits",
-                                        integer=True)),
-        can_rx_fifo=int(require_number(per.get("can_rx_fifo", 16), "psoc.peripherals.can_rx_fifo",
-                                       minimum=1, integer=True)),
-        pwm_period_counts=int(require_number(per.get("pwm_period_counts", 1000),
-                                             "psoc.peripherals.pwm_period_counts", minimum=1, integer=True)),
+        distance=DistanceSpec(_ns(d.num("start_us", 20, minimum=0)),
+                              _ns(d.num("clock_half_period_us", 150, minimum=0)),
+                              _ns(d.num("finish_us", 100, minimum=0)),
+                              d.int("delay_ticks", 71, minimum=1), d.int("idle_ticks", 3, minimum=1)),
+        compass=PeriodicSpec(_ticks(cp.num("period_ms", 100, minimum=1), kernel),
+                             _ticks(cp.num("timeout_ms", 5, minimum=1), kernel), tasks["compass"].cost_ns),
+        accelerometer=AccelerometerSpec(_ticks(ac.num("period_ms", 20, minimum=1), kernel), tasks["accelerometer"].cost_ns,
+                                        float(ac.num("zero_g_v", 1.65)),
+                                        float(ac.num("sensitivity_v_per_g", 0.19, minimum=1e-6))),
+        uart=PeriodicSpec(_ticks(ua.num("period_ms", 100, minimum=1), kernel), 0, tasks["uart"].cost_ns),
+        isr_nvic_priority=isr.int("nvic_priority", 5, minimum=0, maximum=7),
+        isr_cost_ns=_ns(isr.num("cost_us", 0, minimum=0)),
+        peripherals=Peripherals(
+            quaddec_bits=per.int("quaddec_bits", 16), can_rx_fifo=per.int("can_rx_fifo", 16, minimum=1),
+            pwm_period_counts=per.int("pwm_period_counts", 1000, minimum=1),
+            adc_bits=per.int("adc_bits", 12, minimum=8, maximum=16),
+            adc_vref_v=float(per.num("adc_vref_v", 3.3, minimum=0.1)),
+            adc_conversion_ns=_ns(per.num("adc_conversion_us", 1, minimum=0)),
+            i2c_speed_hz=per.int("i2c_speed_hz", 100_000, minimum=1000, maximum=1_000_000),
+            uart_baud=per.int("uart_baud", 115_200, minimum=300),
+            uart_tx_buffer_bytes=per.int("uart_tx_buffer_bytes", 256, minimum=4),
+            gp2d02_conversion_ns=_ns(per.num("gp2d02_conversion_ms", 70, minimum=1) * 1000)),
     )

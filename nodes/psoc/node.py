@@ -1,4 +1,4 @@
-"""The PSoC 5LP as a participant: board peripherals around the firmware's kernel.
+"""The PSoC 5LP as a participant: the board's peripherals around the firmware's kernel.
 
 Each window, what the media deliver becomes hardware events at their instant (a
 CAN frame completing into the RX FIFO, the plant's sensor frame latching onto
@@ -8,6 +8,7 @@ what the CAN block sent leave as the window's outbox.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,37 +16,69 @@ from network.can.node_bus import WindowCanBus
 from network.participant import Participant, run_file
 from network.window import CAN, SIGNAL, Envelope
 from nodes.psoc.config import load_psoc_config
+from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
 from nodes.psoc.drivers.can_link import CanLink
 from nodes.psoc.drivers.encoders import EncoderDriver
 from nodes.psoc.drivers.motors import MotorDriver
 from nodes.psoc.firmware import Firmware
+from nodes.psoc.peripherals.adc import SarAdc
 from nodes.psoc.peripherals.can_controller import CanController
+from nodes.psoc.peripherals.gpio import OutputPin
+from nodes.psoc.peripherals.i2c import I2cMaster
 from nodes.psoc.peripherals.pwm import PwmBlock
 from nodes.psoc.peripherals.quaddec import QuadDec
+from nodes.psoc.peripherals.uart import Uart
 from nodes.psoc.peripherals.wires import PlantInputs, Wires
+from nodes.psoc.trace_header import trace_header
+from nodes.psoc.uart_port import UartPort
 from nodes.rtos import Kernel
 from nodes.rtos.trace import write_trace
 
 TRACE_FILE = "psoc_trace.msgpack"
+UART_LOG = "uart.log"
+UART_PTY_FILE = "uart_pty"
+CMPS03_ADDRESS = 0x60
+
+
+def paced_run(run_dir: Path | None) -> bool:
+    """A run paced to the wall clock (the launcher's run.json says its speed)."""
+    try:
+        return isinstance(json.loads((run_dir / "run.json").read_text()).get("speed"), (int, float))
+    except (TypeError, FileNotFoundError, json.JSONDecodeError):
+        return False
 
 
 class PsocNode(Participant):
     role = "psoc"
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
-        self.cfg = load_psoc_config(scenario)
+        self.cfg = cfg = load_psoc_config(scenario)
+        per = cfg.peripherals
         self.run_dir = run_dir
-        self.kernel = Kernel(self.cfg.kernel)
-        clock = lambda: self.kernel.now_ns  # noqa: E731 - the board's one notion of time
+        self.kernel = k = Kernel(cfg.kernel)
+        clock = lambda: k.now_ns  # noqa: E731 - the board's one notion of time
         self.wires = Wires(clock)
-        self.inputs = PlantInputs()
+        self.inputs = inputs = PlantInputs()
         self.bus = WindowCanBus("can0", clock=clock)
-        self.can_controller = CanController(self.bus, self.cfg.can_rx_fifo)
-        pwms = [PwmBlock(i, self.wires, self.kernel.trace_pin, self.cfg.pwm_period_counts) for i in range(3)]
-        decoders = [QuadDec(i, self.inputs, self.cfg.quaddec_bits) for i in range(3)]
-        self.firmware = Firmware(self.kernel, self.cfg, MotorDriver(pwms, self.cfg.battery_v),
-                                 EncoderDriver(decoders, self.cfg.encoder_counts_per_rev),
-                                 CanLink(self.can_controller, clock))
+        self.can_controller = CanController(self.bus, per.can_rx_fifo, clock)
+        pwms = [PwmBlock(i, self.wires, k.trace_pin, per.pwm_period_counts) for i in range(3)]
+        decoders = [QuadDec(i, inputs, per.quaddec_bits) for i in range(3)]
+        self.gp2d02 = Gp2d02Interface(clock, lambda: inputs.gp2d02_bytes,
+                                      lambda: self.wires.drive("gp2d02_start", "all"), per.gp2d02_conversion_ns)
+        vin = OutputPin("psoc.gp2d02_vin", k.trace_pin)
+        vin.connect(self.gp2d02.on_vin)
+        i2c = I2cMaster({CMPS03_ADDRESS: lambda: inputs.compass_registers}, k.schedule_hardware, clock,
+                        lambda: k.pend_interrupt("isr_i2c"), per.i2c_speed_hz)
+        adc = SarAdc(lambda ch: inputs.accelerometer_v[ch], clock, bits=per.adc_bits, vref_v=per.adc_vref_v,
+                     conversion_ns=per.adc_conversion_ns)
+        self.uart_port = UartPort(run_file(run_dir, UART_LOG) if run_dir else None, with_pty=paced_run(run_dir))
+        if run_dir and self.uart_port.pty_path:
+            (run_dir / UART_PTY_FILE).write_text(self.uart_port.pty_path + "\n")
+        uart = Uart(clock, self.uart_port.write, baud=per.uart_baud, tx_buffer_bytes=per.uart_tx_buffer_bytes)
+        self.firmware = Firmware(k, cfg, motors=MotorDriver(pwms, cfg.battery_v),
+                                 encoders=EncoderDriver(decoders, cfg.encoder_counts_per_rev),
+                                 can=CanLink(self.can_controller, clock), gp2d02_vin=vin,
+                                 gp2d02_vout=self.gp2d02.vout, i2c=i2c, adc=adc, uart=uart)
         self.firmware.main()
 
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
@@ -65,17 +98,12 @@ class PsocNode(Participant):
 
     def status(self) -> dict[str, Any]:
         return {"t_virtual_s": self.kernel.now_ns / 1e9, **self.firmware.status(),
-                "can_rx_overruns": self.can_controller.rx_overruns}
-
-    def trace_header(self) -> dict[str, Any]:
-        tasks = {}
-        for name, spec in self.cfg.tasks.items():
-            period = self.cfg.t_c_ns if name == "kinematic" else self.cfg.t_m_ns
-            tasks[name] = {"priority": spec.priority, "period_ns": period, "deadline_ns": period,
-                           "wcet_ns": spec.cost_ns}
-        return {"kernel": self.cfg.kernel.as_dict(), "tasks": tasks}
+                "can_rx_overruns": self.can_controller.rx_overruns,
+                "gp2d02_violations": dict(self.gp2d02.violations), "uart_pty": self.uart_port.pty_path,
+                "uart_bytes_dropped": self.uart_port.dropped}
 
     def close(self) -> None:
         self.bus.shutdown()
+        self.uart_port.close()
         if self.run_dir is not None:
-            write_trace(run_file(self.run_dir, TRACE_FILE), self.trace_header(), self.kernel.trace)
+            write_trace(run_file(self.run_dir, TRACE_FILE), trace_header(self.cfg), self.kernel.trace)

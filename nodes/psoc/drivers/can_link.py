@@ -20,19 +20,22 @@ class CanLink:
         self.controller = controller
         self._clock = clock
         self.rx_errors = 0
-        self.last_rx_ns: int | None = None
 
     def poll(self) -> list[tuple[str, dict[str, Any]]]:
         """Every frame waiting in the RX FIFO, decoded."""
         frames = []
         while (msg := self.controller.receive()) is not None:
-            self.last_rx_ns = int(round(msg.timestamp * 1e9))
             try:
                 frames.append(codec.decode(msg))
             except codec.FrameError as err:
                 self.rx_errors += 1
                 log.warning("t=%d ns: ignored CAN frame: %s", self._clock(), err)
         return frames
+
+    @property
+    def last_rx_ns(self) -> int | None:
+        """When the controller last received a frame (the CAN watchdog's clock)."""
+        return self.controller.last_rx_ns
 
     def send(self, name: str, signals: dict[str, Any]) -> None:
         self.controller.send(codec.encode(name, signals, timestamp=self._clock() / 1e9))

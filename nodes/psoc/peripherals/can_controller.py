@@ -13,8 +13,10 @@ import can
 
 
 class CanController:
-    def __init__(self, bus: can.BusABC, rx_fifo_depth: int = 16) -> None:
+    def __init__(self, bus: can.BusABC, rx_fifo_depth: int = 16, clock=lambda: 0) -> None:
         self._bus = bus
+        self._clock = clock
+        self.last_rx_ns: int | None = None
         self.rx_fifo: deque[can.Message] = deque()
         self.rx_fifo_depth = rx_fifo_depth
         self.rx_overruns = 0
@@ -24,6 +26,7 @@ class CanController:
     def on_frame(self, msg: can.Message) -> None:
         """Hardware: a frame addressed to this node completed on the bus."""
         self.rx_frames += 1
+        self.last_rx_ns = self._clock()
         if len(self.rx_fifo) >= self.rx_fifo_depth:
             self.rx_overruns += 1
         else:

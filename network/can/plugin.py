@@ -1,0 +1,138 @@
+"""python-can interface ``axebot``: attach any python-can tool to the live emulated bus.
+
+Registered under the ``can.interface`` entry point (pyproject.toml), so while
+``axebot up`` runs these work with no other set-up::
+
+    python -m can.logger -i axebot -f bus.log
+    python -m can.viewer -i axebot
+    cantools monitor network/can/axebot.dbc -i axebot
+
+``channel`` picks the run: ``None`` (default) is the newest live run under
+``runs/`` (or ``$AXEBOT_RUNS_ROOT``, or the project's own ``runs/``); a run directory
+path or a run id picks another one.  The bus reads ``run.json``'s
+``"socketcand": {"host", "port", "channel"}`` and speaks socketcand to the hub
+through python-can's own ``SocketCanDaemonBus`` (BusABC contract, python-can 4.x
+``can/bus.py``): frames carry the hub's virtual timestamps.  What socketcand cannot
+say (RTR, bus state) is not available here.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+from pathlib import Path
+from typing import Any
+
+import can
+from can.interfaces.socketcand import SocketCanDaemonBus
+
+from network import runs
+from network.can.socketcand import require_loopback
+from network.errors import UserError
+
+# python-can's socketcand client warns once per TCP chunk boundary under load
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
+
+PROJECT_RUNS = Path(__file__).resolve().parents[2] / "runs"
+CONNECT_TIMEOUT_S = 2.0
+
+
+def runs_roots(runs_root: str | Path | None = None) -> list[Path]:
+    """Where to look for runs, most specific first."""
+    if runs_root is not None:
+        return [Path(runs_root)]
+    roots = [Path(os.environ["AXEBOT_RUNS_ROOT"])] if os.environ.get("AXEBOT_RUNS_ROOT") else []
+    return roots + [runs.DEFAULT_RUNS_ROOT, PROJECT_RUNS]
+
+
+def locate_run(channel: Any = None, runs_root: str | Path | None = None) -> runs.RunInfo:
+    """The run a tool means by ``channel`` (see the module docstring)."""
+    roots = runs_roots(runs_root)
+    if channel not in (None, "", "axebot"):
+        path = Path(str(channel))
+        candidates = [path] + [root / str(channel) for root in roots]
+        for candidate in candidates:
+            if (candidate / runs.RUN_FILE).exists():
+                return runs.find_live_run(candidate)
+        raise UserError(f"channel {channel!r}: no run directory or run id of that name "
+                        f"(looked in {', '.join(str(r) for r in roots)})")
+    errors = []
+    for root in dict.fromkeys(roots):
+        try:
+            return runs.find_live_run(runs_root=root)
+        except UserError as err:
+            errors.append(str(err))
+    raise UserError(errors[0] if errors else "no live run")
+
+
+def socketcand_endpoint(info: runs.RunInfo) -> tuple[str, int, str]:
+    entry = info.data.get("socketcand")
+    if not isinstance(entry, dict) or "port" not in entry:
+        raise UserError(f"run {info.run_id} publishes no socketcand endpoint in {info.run_dir / runs.RUN_FILE}")
+    host = entry.get("host", "127.0.0.1")
+    require_loopback(host)
+    return host, int(entry["port"]), entry.get("channel", "can0")
+
+
+class AxebotBus(can.BusABC):
+    """A python-can bus on the emulator's live CAN medium (via its socketcand endpoint)."""
+
+    def __init__(self, channel: Any = None, can_filters=None, runs_root: str | None = None, **kwargs: Any) -> None:
+        try:
+            info = locate_run(channel, runs_root)
+            host, port, bus_channel = socketcand_endpoint(info)
+        except (UserError, ValueError) as err:
+            raise can.CanInitializationError(
+                f"axebot: {err}. Start the emulator with 'axebot up', or pick a run with "
+                f"-c RUN_DIR (channel=RUN_DIR)") from None
+        _probe(host, port, info.run_id)
+        try:
+            self._inner = SocketCanDaemonBus(channel=bus_channel, host=host, port=port)
+        except (can.CanError, OSError, TimeoutError) as err:
+            raise can.CanInitializationError(f"axebot: run {info.run_id}: socketcand handshake failed: {err}") from None
+        self.run = info
+        self.channel_info = f"axebot run {info.run_id} (socketcand {host}:{port} {bus_channel})"
+        self._can_protocol = can.CanProtocol.CAN_20
+        super().__init__(channel=channel if channel is not None else info.run_id, can_filters=can_filters, **kwargs)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Queue a frame as node "tools" at the hub's next window (RTR is not expressible)."""
+        if msg.is_remote_frame or msg.is_fd:
+            raise can.CanOperationError("axebot: only classical data frames can be sent through socketcand")
+        try:
+            self._inner.send(msg, timeout)
+        except OSError as err:
+            raise can.CanOperationError(f"axebot: send failed: {err}") from err
+
+    def _recv_internal(self, timeout: float | None):
+        msg, _ = self._inner._recv_internal(timeout)
+        return msg, False
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._inner.shutdown()
+
+    @staticmethod
+    def _detect_available_configs() -> list[dict]:
+        found = []
+        for root in dict.fromkeys(runs_roots()):
+            for path in sorted(root.glob(f"*/{runs.RUN_FILE}")):
+                try:
+                    info = runs.read_run(path.parent)
+                except UserError:
+                    continue
+                if info.is_live() and "socketcand" in info.data:
+                    found.append({"interface": "axebot", "channel": str(path.parent)})
+        return found
+
+
+def _probe(host: str, port: int, run_id: str) -> None:
+    """Fail in seconds, not after python-can's 10 s connect loop."""
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as err:
+        raise can.CanInitializationError(
+            f"axebot: run {run_id} lists socketcand at {host}:{port} but it does not answer ({err}); "
+            "is the hub still running?") from None

@@ -1,0 +1,326 @@
+"""A socketcand-compatible TCP endpoint on 127.0.0.1 for stock python-can tools.
+
+It speaks the rawmode subset of linux-can/socketcand's ASCII protocol
+(doc/protocol.md): ``< hi >`` on connect, ``< open CHANNEL >`` → ``< ok >``,
+``< rawmode >`` → ``< ok >``; then every bus frame goes out as
+``< frame ID SEC.USEC DATA >`` (3 hex digits = base ID, 8 = extended; data
+upper-case hex without spaces; the timestamp is the frame's *virtual* time) and a
+client may send ``< send ID DLC B0 B1 ... >``, which :meth:`drain_tool_frames` hands
+to the hub.  ``< echo >`` is answered; BCM and control modes are refused.
+
+The python-can client (``SocketCanDaemonBus``, 4.6.1) expects each handshake reply in
+a single ``recv`` with exact equality, so no frame is sent to a client until 50 ms
+after its ``rawmode`` reply; an empty data field keeps its separating space
+(``< frame 123 1.000000  >``).  RTR cannot be expressed: remote frames go out as
+empty data frames.  There is no UDP discovery beacon: the address is in run.json.
+
+One thread serves all clients through a selector; :meth:`broadcast` only appends to
+per-client buffers, so the hub never blocks on a slow tool (a client more than
+``max_buffer`` bytes behind is disconnected).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import selectors
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+
+import can
+
+log = logging.getLogger(__name__)
+RAWMODE_SETTLE_S = 0.05
+MAX_BUFFER = 4 * 1024 * 1024
+
+
+def require_loopback(host: str) -> None:
+    """The emulator never listens beyond this machine."""
+    try:
+        ok = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"socketcand host {host!r}: only a loopback address such as 127.0.0.1 is allowed")
+
+
+def format_frame(msg: can.Message) -> str:
+    """One bus frame in socketcand rawmode syntax, stamped with ``msg.timestamp``."""
+    t_us = round((msg.timestamp or 0.0) * 1e6)
+    stamp = f"{t_us // 1_000_000}.{t_us % 1_000_000:06d}"
+    can_id = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
+    data = "" if msg.is_remote_frame else bytes(msg.data[: msg.dlc]).hex().upper()
+    word = "error" if msg.is_error_frame else "frame"
+    if msg.is_error_frame:
+        can_id = f"{msg.arbitration_id & 0x1FFFFFFF:08X}"
+    return f"< {word} {can_id} {stamp} {data} >"
+
+
+def parse_send(command: str) -> can.Message:
+    """``< send 123 2 de ad >`` → a can.Message (raises ValueError on bad syntax)."""
+    words = command.strip("<> \r\n\t").split()
+    if len(words) < 3 or words[0] != "send":
+        raise ValueError(f"not a send command: {command!r}")
+    can_id, dlc = int(words[1], 16), int(words[2], 16)
+    data = bytes(int(b, 16) for b in words[3:])
+    extended = len(words[1]) > 3
+    if not 0 <= dlc <= 8 or len(data) != dlc or can_id > (0x1FFFFFFF if extended else 0x7FF):
+        raise ValueError(f"bad frame in {command!r}")
+    return can.Message(arbitration_id=can_id, is_extended_id=extended, dlc=dlc, data=data, is_rx=False)
+
+
+@dataclass
+class _Client:
+    sock: socket.socket
+    inbuf: str = ""
+    out: bytearray = field(default_factory=bytearray)
+    raw: bool = False
+    opened: bool = False
+    frames_from: float = 0.0     # monotonic instant after which bus frames may flow
+    pending: list[bytes] = field(default_factory=list)   # frames held during the settle time
+
+
+class SocketcandServer:
+    """The hub's socketcand endpoint; see the module docstring."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, channel: str = "can0",
+                 max_buffer: int = MAX_BUFFER) -> None:
+        require_loopback(host)
+        self.host, self.channel, self.max_buffer = host, channel, max_buffer
+        self._requested_port = port
+        self._listener: socket.socket | None = None
+        self._sel = selectors.DefaultSelector()
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._lock = threading.Lock()
+        self._clients: dict[int, _Client] = {}
+        self._tool_frames: list[can.Message] = []
+        self._thread: threading.Thread | None = None
+        self._closing = False
+        self._wake_pending = False
+        self.dropped_clients = 0
+
+    # ------------------------------------------------------------------ API
+    @property
+    def port(self) -> int:
+        if self._listener is None:
+            raise RuntimeError("SocketcandServer.port: call start() first")
+        return self._listener.getsockname()[1]
+
+    @property
+    def client_count(self) -> int:
+        with self._lock:
+            return sum(1 for c in self._clients.values() if c.raw)
+
+    def start(self) -> "SocketcandServer":
+        family = socket.AF_INET6 if ":" in self.host else socket.AF_INET
+        self._listener = socket.socket(family, socket.SOCK_STREAM)
+        self._listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._listener.bind((self.host, self._requested_port))
+        self._listener.listen(16)
+        self._listener.setblocking(False)
+        self._sel.register(self._listener, selectors.EVENT_READ, "accept")
+        self._sel.register(self._wake_r, selectors.EVENT_READ, "wake")
+        self._thread = threading.Thread(target=self._serve, name="socketcand", daemon=True)
+        self._thread.start()
+        return self
+
+    def broadcast(self, msg: can.Message) -> None:
+        """Send one bus frame (``msg.timestamp`` = virtual seconds) to every rawmode client."""
+        self.broadcast_many((msg,))
+
+    def broadcast_many(self, msgs) -> None:
+        lines = "".join(format_frame(m) for m in msgs).encode("ascii")
+        if not lines:
+            return
+        now = time.monotonic()
+        with self._lock:
+            for client in self._clients.values():
+                if not client.raw:
+                    continue
+                if now < client.frames_from:
+                    client.pending.append(lines)
+                else:
+                    client.out += lines
+        self._wake()
+
+    def drain_tool_frames(self) -> list[can.Message]:
+        """Frames attached tools sent since the last call, in arrival order."""
+        with self._lock:
+            frames, self._tool_frames = self._tool_frames, []
+        return frames
+
+    def close(self) -> None:
+        self._closing = True
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+        for client in list(self._clients.values()):
+            client.sock.close()
+        self._clients.clear()
+        if self._listener is not None:
+            self._listener.close()
+        self._wake_r.close()
+        self._wake_w.close()
+        self._sel.close()
+
+    def __enter__(self) -> "SocketcandServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ the thread
+    def _wake(self) -> None:
+        if self._wake_pending and not self._closing:
+            return      # the server thread has not run since the last wake-up
+        self._wake_pending = True
+        try:
+            self._wake_w.send(b"\0")
+        except (BlockingIOError, OSError):
+            pass        # already awake, or closing
+
+    def _serve(self) -> None:
+        self._wake_w.setblocking(False)
+        while not self._closing:
+            timeout = self._settle_timeout()
+            for key, mask in self._sel.select(timeout):
+                if key.data == "accept":
+                    self._accept()
+                elif key.data == "wake":
+                    self._wake_pending = False
+                    try:
+                        self._wake_r.recv(4096)
+                    except BlockingIOError:
+                        pass
+                else:
+                    self._service(key.fileobj, mask)
+            self._release_settled()
+            self._update_interest()
+
+    def _settle_timeout(self) -> float | None:
+        with self._lock:
+            waits = [c.frames_from - time.monotonic() for c in self._clients.values() if c.pending]
+        return max(0.0, min(waits)) if waits else 0.5
+
+    def _accept(self) -> None:
+        try:
+            sock, _ = self._listener.accept()
+        except BlockingIOError:
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        client = _Client(sock)
+        client.out += b"< hi >"
+        with self._lock:
+            self._clients[sock.fileno()] = client
+        self._sel.register(sock, selectors.EVENT_READ | selectors.EVENT_WRITE, "client")
+
+    def _service(self, sock: socket.socket, mask: int) -> None:
+        client = self._clients.get(sock.fileno())
+        if client is None:
+            return
+        if mask & selectors.EVENT_READ:
+            try:
+                data = sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                data = None
+            except OSError:
+                data = b""
+            if data == b"":
+                self._drop(client)
+                return
+            if data:
+                self._handle_input(client, data.decode("ascii", "replace"))
+        if mask & selectors.EVENT_WRITE:
+            self._flush(client)
+
+    def _handle_input(self, client: _Client, text: str) -> None:
+        client.inbuf += text
+        while True:
+            start, end = client.inbuf.find("<"), client.inbuf.find(">")
+            if start == -1 or end == -1:
+                client.inbuf = client.inbuf[start:] if start != -1 and len(client.inbuf) < 4096 else ""
+                return
+            if end < start:
+                client.inbuf = client.inbuf[start:]
+                continue
+            command, client.inbuf = client.inbuf[start:end + 1], client.inbuf[end + 1:]
+            reply = self._command(client, command)
+            if reply:
+                with self._lock:
+                    client.out += reply.encode("ascii")
+
+    def _command(self, client: _Client, command: str) -> str | None:
+        words = command.strip("<> ").split()
+        verb = words[0] if words else ""
+        if verb == "open":
+            if len(words) == 2 and words[1] == self.channel:
+                client.opened = True
+                return "< ok >"
+            return f"< error unknown bus, this endpoint serves {self.channel} >"
+        if verb == "rawmode" and client.opened:
+            with self._lock:
+                client.raw = True
+                client.frames_from = time.monotonic() + RAWMODE_SETTLE_S
+            return "< ok >"
+        if verb == "send" and client.raw:
+            try:
+                frame = parse_send(command)
+            except ValueError as err:
+                return f"< error {err} >"
+            with self._lock:
+                self._tool_frames.append(frame)
+            return None
+        if verb == "echo":
+            return "< echo >"
+        return f"< error command {verb or '?'} not supported (rawmode only) >"
+
+    def _release_settled(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            for client in self._clients.values():
+                if client.pending and now >= client.frames_from:
+                    for chunk in client.pending:
+                        client.out += chunk
+                    client.pending.clear()
+
+    def _update_interest(self) -> None:
+        with self._lock:
+            clients = list(self._clients.values())
+        for client in clients:
+            if len(client.out) > self.max_buffer:
+                log.warning("socketcand client too slow (%d bytes behind): disconnected", len(client.out))
+                self.dropped_clients += 1
+                self._drop(client)
+                continue
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.out else 0)
+            try:
+                self._sel.modify(client.sock, events, "client")
+            except (KeyError, ValueError):
+                pass
+
+    def _flush(self, client: _Client) -> None:
+        with self._lock:
+            if not client.out:
+                return
+            try:
+                sent = client.sock.send(client.out)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                sent = -1
+            if sent >= 0:
+                del client.out[:sent]
+        if sent < 0:
+            self._drop(client)
+
+    def _drop(self, client: _Client) -> None:
+        with self._lock:
+            self._clients.pop(client.sock.fileno(), None)
+        try:
+            self._sel.unregister(client.sock)
+        except (KeyError, ValueError):
+            pass
+        client.sock.close()
