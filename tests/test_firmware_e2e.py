@@ -1,0 +1,147 @@
+"""The paper's firmware across the five processes: §6's results and its safety nets."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import can
+import pytest
+
+from nodes.rtos.trace import read_trace
+from tests.netutil import LiveRun, axebot
+
+pytestmark = pytest.mark.slow
+MS = 1_000_000
+
+
+def _up_json(tmp_path, scenario: str, duration: str) -> dict:
+    run_dir = tmp_path / scenario
+    out = axebot("up", "--scenario", scenario, "--speed", "max", "--duration", duration, "--json",
+                 "--run-dir", str(run_dir), timeout=300)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    summary["_dir"] = run_dir
+    return summary
+
+
+@pytest.fixture(scope="module")
+def point(tmp_path_factory):
+    return _up_json(tmp_path_factory.mktemp("point"), "point", "20")
+
+
+def test_point_converges_within_1_cm_and_0_01_rad(point):
+    gt = point["ground_truth"]
+    assert math.hypot(gt["x_m"] - 2, gt["y_m"] - 3) < 0.01
+    assert abs(gt["theta_rad"] - 4) < 0.01
+
+
+def test_no_deadline_is_missed_and_every_worst_case_is_within_its_bound(point):
+    tasks = point["tasks"]
+    assert set(tasks) == {"kinematic", "motor", "distance", "compass", "accelerometer", "uart"}
+    for name, t in tasks.items():
+        assert t["deadline_misses"] == 0, name
+        assert t["lost_releases"] == 0, name
+        if t["rta_us"] is not None:
+            assert t["response_us"]["max"] <= t["rta_us"], name
+
+
+def test_every_sensor_task_produces_readings_at_its_rate(point):
+    run_dir = point["_dir"]
+    seconds = point["t_virtual_s"]
+    counts: dict[int, int] = {}
+    for msg in can.LogReader(str(run_dir / "can.log")):
+        counts[msg.arbitration_id] = counts.get(msg.arbitration_id, 0) + 1
+    assert counts[0x220] / seconds == pytest.approx(1 / 0.0762, rel=0.05)    # Ranges: one 76 ms GP2D02 cycle
+    assert counts[0x230] / seconds == pytest.approx(10, rel=0.05)            # compass/accel, 100 ms
+    assert counts[0x200] / seconds == pytest.approx(20, rel=0.02)            # odometry, T_C
+    lines = (run_dir / "uart.log").read_bytes().split(b"\r\n")
+    assert len(lines) - 1 == pytest.approx(10 * seconds, rel=0.02)           # UART, 100 ms
+    assert point["tasks"]["accelerometer"]["releases"] / seconds == pytest.approx(50, rel=0.02)
+    assert point["tasks"]["compass"]["releases"] / seconds == pytest.approx(10, rel=0.02)
+    with open(run_dir / "telemetry.csv") as f:
+        assert sum(1 for _ in f) - 1 >= 19 * seconds                          # >= 20 Hz at the NetPC
+
+
+def test_the_gp2d02_protocol_is_met_on_the_pins(point):
+    """Independent of the interface model: Vin edges from the trace against the datasheet."""
+    _, events = read_trace(point["_dir"] / "psoc_trace.msgpack")
+    edges = [(e.t_ns, e.arg) for e in events if e.kind == "pin" and e.name == "psoc.gp2d02_vin"]
+    cycles = 0
+    i = 0
+    while i + 17 < len(edges):
+        assert edges[i][1] == 0
+        start = edges[i][0]
+        clock = edges[i + 1:i + 17]
+        assert clock[0][0] - start >= 70 * MS                         # Vin low >= 70 ms
+        phases = [b[0] - a[0] for a, b in zip(clock, clock[1:])]
+        assert min(phases) >= 100_000 and max(phases) < 1_600_000       # >= 0.1 ms, no reset gap
+        end = edges[i + 17]
+        assert end[1] == 1
+        if i + 18 < len(edges):
+            assert edges[i + 18][0] - end[0] >= 1_600_000               # Vin high >= 1.6 ms
+        cycles += 1
+        i += 18
+    assert cycles >= 250
+    raw = [line.split(b",")[6:14] for line in (point["_dir"] / "uart.log").read_bytes().split(b"\r\n")[5:-1]]
+    assert raw and all(b"255" not in r for r in raw)
+
+
+def test_circle_tracks_with_rms_under_3_cm_after_10_s(tmp_path):
+    summary = _up_json(tmp_path, "circle", "25")
+    tracking = summary["tracking"]
+    assert tracking["after_s"] == 10
+    assert tracking["rms_m"] < 0.03
+    assert set(tracking) >= {"rms_m", "max_m"}
+    assert all(t["deadline_misses"] == 0 for t in summary["tasks"].values())
+    assert (summary["_dir"] / "path.png").stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    run = LiveRun(tmp_path_factory.mktemp("fw") / "run", "--scenario", "idle", "--speed", "4")
+    try:
+        run.wait_running()
+        yield run
+    finally:
+        run.close()
+
+
+def _psoc(live) -> dict:
+    return live.status()["nodes"]["psoc"]
+
+
+def test_malformed_or_unknown_can_frames_are_counted_and_ignored(live):
+    before = _psoc(live)
+    with can.Bus(interface="axebot", channel=str(live.run_dir)) as bus:
+        bus.send(can.Message(arbitration_id=0x7EE, data=b"\x01\x02", is_extended_id=False))   # unknown
+        bus.send(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))      # GoalPose, 1 byte
+        time.sleep(1.0)
+    deadline = time.monotonic() + 20
+    while _psoc(live)["can_rx_errors"] < before["can_rx_errors"] + 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    after = _psoc(live)
+    assert after["can_rx_errors"] == before["can_rx_errors"] + 2
+    assert after["mode"] == before["mode"] == "idle"
+    assert live.status()["nodes"]["psoc"]["kinematic_iterations"] > before["kinematic_iterations"]
+
+
+def test_the_can_watchdog_stops_the_motors_when_the_mbed_goes_silent(live):
+    assert axebot("goal", "1", "1", "0", "--run-dir", str(live.run_dir)).returncode == 0
+    deadline = time.monotonic() + 20
+    while _psoc(live)["mode"] != "point" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    out = axebot("can", "fault", "unplug", "node=mbed", "--run-dir", str(live.run_dir))
+    assert out.returncode == 0, out.stderr
+    deadline = time.monotonic() + 20
+    while _psoc(live)["mode"] != "watchdog_stop" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    psoc = _psoc(live)
+    assert psoc["mode"] == "watchdog_stop"
+    assert "no CAN frame from the mbed" in psoc["stop_reason"]
+    time.sleep(1.0)                          # >= 4 virtual seconds at speed 4
+    state = live.status()["nodes"]["plant"]["state"]
+    speeds = [abs(v) for k, v in state.items() if k.startswith("wheel") and k.endswith("radps")]
+    assert speeds and max(speeds) < 0.05
+    axebot("can", "fault", "plug", "node=mbed", "--run-dir", str(live.run_dir))
