@@ -1,0 +1,311 @@
+"""The ecosystem: socketcand endpoint, the axebot python-can plugin, recorder, CLI, vcan."""
+
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+import pytest
+
+from network.can.cli import fault_request_payload, frame_timing, parse_cansend
+from network.can.medium import CanMedium, FrameDelivered
+from network.can.recorder import BusRecorder
+from network.can.socketcand import SocketcandServer, format_frame
+from network.can.vcan_bridge import VcanBridge, socketcan_available
+from network.errors import UserError
+
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
+PY = sys.executable
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def server():
+    srv = SocketcandServer(channel="can0").start()
+    yield srv
+    srv.close()
+
+
+def frame(can_id, data, t, ext=False):
+    return can.Message(timestamp=t, arbitration_id=can_id, data=data, is_extended_id=ext)
+
+
+def recv_n(bus, n, timeout=3.0):
+    out, deadline = [], time.monotonic() + timeout
+    while len(out) < n and time.monotonic() < deadline:
+        m = bus.recv(0.2)
+        if m is not None:
+            out.append(m)
+    return out
+
+
+def write_run(root: Path, run_id: str, port: int, state="running") -> Path:
+    run_dir = root / run_id
+    run_dir.mkdir(parents=True)
+    (run_dir / "run.json").write_text(json.dumps({
+        "run_id": run_id, "state": state, "launcher_pid": os.getpid(), "router": "tcp/127.0.0.1:1",
+        "key_prefix": f"axebot/{run_id}", "socketcand": {"host": "127.0.0.1", "port": port, "channel": "can0"}}))
+    return run_dir
+
+
+def test_wire_format_quirks():
+    assert format_frame(frame(0x123, b"", 1.0)) == "< frame 123 1.000000  >"      # two spaces
+    assert format_frame(frame(0x1ABCDEF, b"\xde\xad", 2.5, ext=True)) == "< frame 01ABCDEF 2.500000 DEAD >"
+
+
+def test_refuses_non_loopback():
+    with pytest.raises(ValueError):
+        SocketcandServer(host="0.0.0.0")
+    with pytest.raises(ValueError):
+        SocketcandServer(host="::")
+
+
+def test_python_can_socketcand_client_both_ways(server):
+    bus = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=server.port)
+    try:
+        server.broadcast(frame(0x123, b"", 1.25))                  # sent right after the handshake
+        server.broadcast(frame(0x1234567, b"\x01\x02\x03", 1.5, ext=True))
+        got = recv_n(bus, 2)
+        assert [(m.arbitration_id, m.is_extended_id, bytes(m.data), m.timestamp) for m in got] == \
+            [(0x123, False, b"", 1.25), (0x1234567, True, b"\x01\x02\x03", 1.5)]
+        bus.send(can.Message(arbitration_id=0x321, data=b"\xde\xad", is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x18FF0001, data=b"", is_extended_id=True))
+        deadline, tools = time.monotonic() + 3, []
+        while len(tools) < 2 and time.monotonic() < deadline:
+            tools += server.drain_tool_frames()
+            time.sleep(0.01)
+        assert [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in tools] == \
+            [(0x321, False, b"\xde\xad"), (0x18FF0001, True, b"")]
+        # a burst through the medium: nothing lost, order kept
+        med = CanMedium()
+        med.attach("a")
+        med.attach("b")
+        for k in range(2000):
+            med.submit("a", 0, can.Message(arbitration_id=0x100 + k % 5, data=bytes([k % 256]), is_extended_id=False))
+        delivered = [e.msg for e in med.advance(1_000_000_000) if isinstance(e, FrameDelivered)]
+        server.broadcast_many(delivered)
+        got = recv_n(bus, 2000, timeout=10)
+        assert [m.timestamp for m in got] == pytest.approx([round(m.timestamp, 6) for m in delivered], abs=1e-6)
+    finally:
+        bus.shutdown()
+
+
+def test_plugin_attaches_to_a_run_directory(server, tmp_path):
+    run_dir = write_run(tmp_path / "runs", "20260101T000000-1", server.port)
+    bus = can.Bus(interface="axebot", channel=str(run_dir))
+    try:
+        assert "20260101T000000-1" in bus.channel_info
+        server.broadcast(frame(0x42, b"\x42", 3.0))
+        (m,) = recv_n(bus, 1)
+        assert m.arbitration_id == 0x42 and m.timestamp == 3.0
+        bus.send(can.Message(arbitration_id=0x7, data=b"\x07", is_extended_id=False))
+        time.sleep(0.2)
+        assert [f.arbitration_id for f in server.drain_tool_frames()] == [0x7]
+        with pytest.raises(can.CanOperationError):
+            bus.send(can.Message(arbitration_id=0x7, is_remote_frame=True, is_extended_id=False))
+    finally:
+        bus.shutdown()
+    found = can.detect_available_configs(interfaces=["axebot"])
+    assert isinstance(found, list)
+
+
+def test_plugin_clear_error_without_live_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("AXEBOT_RUNS_ROOT", str(tmp_path / "runs"))
+    with pytest.raises(can.CanInitializationError, match="axebot up"):
+        can.Bus(interface="axebot", runs_root=str(tmp_path / "nothing"))
+    dead = write_run(tmp_path / "runs", "dead", 9, state="finished")
+    with pytest.raises(can.CanInitializationError, match="not running"):
+        can.Bus(interface="axebot", channel=str(dead))
+    port = _closed_port()
+    stale = write_run(tmp_path / "runs", "stale", port)
+    t0 = time.monotonic()
+    with pytest.raises(can.CanInitializationError, match="does not answer"):
+        can.Bus(interface="axebot", channel=str(stale))
+    assert time.monotonic() - t0 < 3
+
+
+def _closed_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_stock_can_logger_subprocess_via_plugin(server, tmp_path):
+    """`python -m can.logger -i axebot` with no channel: the newest live run under ./runs."""
+    write_run(tmp_path / "runs", "20260101T000000-2", server.port)
+    out = tmp_path / "out.log"
+    env = dict(os.environ, AXEBOT_RUNS_ROOT="")
+    proc = subprocess.Popen([PY, "-m", "can.logger", "-i", "axebot", "-f", str(out)], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 15
+        while server.client_count == 0 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert server.client_count == 1, proc.stdout.read().decode() if proc.poll() is not None else "no client"
+        time.sleep(0.1)
+        for k in range(10):
+            server.broadcast(frame(0x100 + k, bytes([k] * (k % 9)), 10.0 + k / 1000))
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+    lines = [ln for ln in out.read_text().splitlines() if ln.strip()]
+    assert len(lines) == 10
+    assert lines[0].startswith("(10.000000) can0 100#")
+    assert [m.arbitration_id for m in can.LogReader(out)] == [0x100 + k for k in range(10)]
+
+
+def test_recorder_log_readable_by_cantools_and_player(tmp_path):
+    med = CanMedium()
+    med.attach("a")
+    med.attach("b")
+    for k in range(5):
+        med.submit("a", k * 1_000_000, can.Message(arbitration_id=0x100, data=bytes([k, 0, 0, 0]), is_extended_id=False))
+    path = tmp_path / "bus.log"
+    events = med.advance(10_000_000)
+    with BusRecorder(path) as rec:
+        rec.record_events(events)
+    read = list(can.LogReader(path))
+    assert [m.data[0] for m in read] == [0, 1, 2, 3, 4]
+    assert [m.timestamp for m in read] == pytest.approx([e.t_ns / 1e9 for e in events if isinstance(e, FrameDelivered)],
+                                                        abs=1e-6)
+    dbc = tmp_path / "t.dbc"
+    dbc.write_text('VERSION ""\n\nBU_: A\n\nBO_ 256 Test: 4 A\n SG_ Count : 0|8@1+ (1,0) [0|255] "" A\n\n')
+    text = path.read_text()
+    proc = subprocess.run([PY, "-m", "cantools", "decode", str(dbc)], input=text, capture_output=True,
+                          text=True, timeout=30)
+    assert proc.returncode == 0 and proc.stdout.count("Count: 4") == 1, proc.stdout + proc.stderr
+    asc = tmp_path / "bus.asc"
+    with BusRecorder(asc) as rec:
+        rec.record(can.Message(timestamp=0.5, arbitration_id=0x7, data=b"\x01", is_extended_id=False))
+    assert [m.arbitration_id for m in can.LogReader(asc)] == [0x7]
+
+
+def test_cli_timing_json_and_errors():
+    out = subprocess.run([PY, "-m", "network.cli", "can", "timing", "123#00CA22FF5566AADF"], capture_output=True,
+                         text=True, timeout=30, cwd=REPO)
+    data = json.loads(out.stdout)
+    assert data["bits"] == 112 and data["stuff_bits"] == 4 and data["duration_us"] == 112.0
+    assert data["crc"] == frame_timing(parse_cansend("123#00CA22FF5566AADF"))["crc"]
+    bad = subprocess.run([PY, "-m", "network.cli", "can", "timing", "123#XYZ"], capture_output=True, text=True,
+                         timeout=30, cwd=REPO)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert frame_timing(parse_cansend("123#R"), 500_000)["duration_us"] == 2 * frame_timing(parse_cansend("123#R"))["bits"]
+    assert parse_cansend("00000123#00").is_extended_id and parse_cansend("123#", extended=True).is_extended_id
+    assert parse_cansend("1FF#DE.AD").data == b"\xde\xad"
+    for text in ("800#", "123#1", "123", "123#R9"):
+        with pytest.raises(UserError):
+            parse_cansend(text)
+    with pytest.raises(UserError):
+        frame_timing(parse_cansend("1#"), bitrate=123)
+
+
+def test_fault_payload_and_zenoh_query_round_trip(tmp_path):
+    import argparse
+
+    import msgpack
+    import zenoh
+
+    ns = argparse.Namespace(kind="unplug", params=["node=psoc"], run_dir=None)
+    assert fault_request_payload(ns) == {"kind": "unplug", "node": "psoc"}
+    with pytest.raises(UserError):
+        fault_request_payload(argparse.Namespace(kind="bit_error_rate", params=["rate=2"]))
+    with pytest.raises(UserError):
+        fault_request_payload(argparse.Namespace(kind="unplug", params=["psoc"]))
+    # a stand-in hub: router session on loopback answering <prefix>/hub/can/fault
+    port = _closed_port()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    med = CanMedium()
+    med.attach("psoc")
+    received = []
+
+    def answer(query):
+        request = msgpack.unpackb(query.payload.to_bytes())
+        received.append(dict(request))
+        kind = request.pop("kind")
+        med.inject(kind, **request)
+        query.reply(query.key_expr, json.dumps({"ok": True, "kind": kind}))   # as network/hub.py answers
+
+    run_dir = write_run(tmp_path, "zrun", 1)
+    data = json.loads((run_dir / "run.json").read_text())
+    data["router"] = f"tcp/127.0.0.1:{port}"
+    (run_dir / "run.json").write_text(json.dumps(data))
+    with zenoh.open(conf) as hub:
+        hub.declare_queryable("axebot/zrun/hub/can/fault", answer)
+        out = subprocess.run([PY, "-m", "network.cli", "can", "fault", "unplug", "node=psoc", "--run-dir",
+                              str(run_dir)], capture_output=True, text=True, timeout=30, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == {"ok": True, "kind": "unplug"}
+    assert received == [{"kind": "unplug", "node": "psoc"}]
+    med.advance(1)
+    assert med.node_state("psoc")["plugged"] is False
+    from network.can.cli import decode_answer
+    assert decode_answer(msgpack.packb({"ok": False})) == {"ok": False}
+
+
+def test_zenoh_client_config_is_loopback_only():
+    from network.can.cli import zenoh_client_config
+    conf = zenoh_client_config("tcp/127.0.0.1:7447")
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(conf.get_json("listen/endpoints")) == []
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    with pytest.raises(UserError):
+        zenoh_client_config("tcp/0.0.0.0:7447")
+
+
+@pytest.mark.skipif(not socketcan_available(), reason="kernel has no SocketCAN (socket(AF_CAN, SOCK_RAW, CAN_RAW) failed)")
+def test_vcan_bridge_mirrors_frames():
+    if not socketcan_available("vcan0"):
+        pytest.skip("no vcan0 interface")
+    bridge = VcanBridge("vcan0").start()
+    peer = can.Bus(interface="socketcan", channel="vcan0")
+    try:
+        bridge.mirror(can.Message(arbitration_id=0x123, data=b"\x01", is_extended_id=False))
+        assert peer.recv(2).arbitration_id == 0x123
+        peer.send(can.Message(arbitration_id=0x321, data=b"", is_extended_id=False))
+        time.sleep(0.1)
+        assert [m.arbitration_id for m in bridge.drain()] == [0x321]
+    finally:
+        peer.shutdown()
+        bridge.close()
+
+
+def test_vcan_bridge_refuses_cleanly_without_kernel_support():
+    if socketcan_available("vcan0"):
+        pytest.skip("this kernel has vcan0")
+    with pytest.raises(can.CanInitializationError, match="not available"):
+        VcanBridge("vcan0").start()
+
+
+def test_server_handshake_errors_and_clean_close():
+    srv = SocketcandServer(channel="can0").start()
+    port = srv.port
+    with socket.create_connection(("127.0.0.1", port), timeout=2) as s:
+        assert s.recv(256) == b"< hi >"
+        s.sendall(b"< open can7 >")
+        assert s.recv(256).startswith(b"< error")
+        s.sendall(b"< open can0 >")
+        assert s.recv(256) == b"< ok >"
+        s.sendall(b"< bcmmode >")
+        assert s.recv(256).startswith(b"< error")
+        s.sendall(b"< rawmode >")
+        assert s.recv(256) == b"< ok >"
+        srv.broadcast(frame(0x1, b"\x01", 0.000001))
+        assert s.recv(256) == b"< frame 001 0.000001 01 >"     # after the settle time, never with < ok >
+    srv.close()
+    with pytest.raises(OSError):
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
