@@ -52,6 +52,8 @@ class Media:
         self._pending: list[tuple[int, int, str, Envelope]] = []
         self._seq = 0
         self.undeliverable = 0
+        # how late the window boundary made deliveries, against their physical time
+        self.lateness = {kind: {"count": 0, "total_ns": 0, "max_ns": 0} for kind in (CAN, ETH, SIGNAL)}
 
     def route(self, src: str, outbox: list[Envelope]) -> None:
         for env in outbox:
@@ -87,11 +89,20 @@ class Media:
         boxes: dict[str, list[Envelope]] = {}
         while self._pending and self._pending[0][0] < t_end_ns:
             t_ns, _, dst, env = heapq.heappop(self._pending)
-            boxes.setdefault(dst, []).append(Envelope(max(t_ns, t_start_ns), env.kind, env.payload))
+            delivered = max(t_ns, t_start_ns)
+            late = self.lateness[env.kind]
+            late["count"] += 1
+            late["total_ns"] += delivered - t_ns
+            late["max_ns"] = max(late["max_ns"], delivered - t_ns)
+            boxes.setdefault(dst, []).append(Envelope(delivered, env.kind, env.payload))
         return boxes
 
     def stats(self) -> dict[str, Any]:
-        return {"can": self.can.stats(), "ethernet": self.eth.stats(), "undeliverable": self.undeliverable}
+        lateness = {kind: {"deliveries": v["count"], "max_us": v["max_ns"] / 1000,
+                           "mean_us": v["total_ns"] / v["count"] / 1000 if v["count"] else 0.0}
+                    for kind, v in self.lateness.items()}
+        return {"can": self.can.stats(), "ethernet": self.eth.stats(), "undeliverable": self.undeliverable,
+                "delivery_lateness": lateness}
 
     def _route_ethernet(self, src: str, env: Envelope) -> None:
         _, dst, data = env.payload
