@@ -64,6 +64,34 @@ def tracking_errors(truth: list[dict[str, float]], traj: dict[str, Any], t0_ns: 
             "after_s": transient_s, "samples": len(errors)}
 
 
+def paper_claims(events: list) -> dict[str, Any]:
+    """The §5–§6 claims, measured on the kernel trace.
+
+    - "after each iteration the low-level controllers perform at most five
+      iterations": motor jobs completed between two kinematic releases;
+    - "the other sensors acquire within the 70 ms": compass and accelerometer jobs
+      that end while the distance task is blocked in its long delay.
+    """
+    per_kinematic, most = 0, 0
+    in_long_block = False
+    inside = total = 0
+    for ev in events:
+        if ev.kind == "release" and ev.name == "kinematic":
+            most, per_kinematic = max(most, per_kinematic), 0
+        elif ev.kind == "job_end" and ev.name == "motor":
+            per_kinematic += 1
+        elif ev.kind == "task_state" and ev.name == "distance":
+            if ev.arg == "blocked":
+                in_long_block = True
+            elif in_long_block:
+                in_long_block = False
+        elif ev.kind == "job_end" and ev.name in ("compass", "accelerometer"):
+            total += 1
+            inside += in_long_block
+    return {"max_motor_iterations_per_kinematic": max(most, per_kinematic),
+            "sensor_jobs_during_distance_block": inside, "sensor_jobs": total}
+
+
 def task_report(run_dir: Path, scenario: dict[str, Any]) -> tuple[dict[str, Any] | None, int | None]:
     """Per-task statistics and the trajectory's start instant, from the PSoC trace."""
     path = run_dir / "psoc_trace.msgpack"
@@ -79,6 +107,7 @@ def task_report(run_dir: Path, scenario: dict[str, Any]) -> tuple[dict[str, Any]
     header, events = read_trace(path)
     t0 = next((ev.t_ns for ev in events if ev.kind == "mark" and ev.name == "trajectory_start"), None)
     report = schedule_report(analyse(header, events), analyse_taskset(firmware_taskset(load_psoc_config(scenario))))
+    report["claims"] = paper_claims(events)
     return report, t0
 
 
@@ -95,6 +124,7 @@ def summarise(run_dir: Path) -> dict[str, Any]:
     if tasks is not None:
         summary["tasks"] = tasks["tasks"]
         summary["cpu_utilisation"] = tasks["utilisation"]
+        summary["claims"] = tasks["claims"]
     command = last_command(scenario, run_dir / "inputs.jsonl")
     reference = None
     if command and command[0] == "goal" and gt is not None:

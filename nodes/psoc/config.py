@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from network.errors import ConfigError
-from network.scenario import check_keys, require_number, section
+from network.scenario import check_keys, require_number, section, value_of
 from nodes.rtos import KernelConfig
 
 PSOC_TABLES = ("kernel", "control", "tasks", "isr", "peripherals")
@@ -30,8 +30,7 @@ TASK_EXTRA_KEYS = {
 FIRMWARE_TASKS = tuple(TASK_EXTRA_KEYS)
 ISR_KEYS = ("nvic_priority", "cost_us")
 PERIPHERAL_KEYS = ("quaddec_bits", "can_rx_fifo", "pwm_period_counts", "adc_bits", "adc_vref_v",
-                   "adc_conversion_us", "i2c_speed_hz", "uart_baud", "uart_tx_buffer_bytes",
-                   "gp2d02_conversion_ms")
+                   "adc_conversion_us", "i2c_speed_hz", "uart_baud", "uart_tx_buffer_bytes")
 
 
 @dataclass(frozen=True)
@@ -140,6 +139,14 @@ def _ticks(ms: float, kernel: KernelConfig) -> int:
     return max(1, round(ms * 1_000_000 / kernel.tick_period_ns))
 
 
+def gp2d02_ready_ns(scenario: dict[str, Any]) -> int:
+    """The GP2D02's conversion time is the sensor's, so it is read where the sensor is
+    described (the plant's parameters); the PSoC's pins only obey it."""
+    entry = section(scenario, "plant").get("gp2d02", {}).get("ready_time_ns", 70_000_000)
+    return int(require_number(value_of(entry, "plant.gp2d02.ready_time_ns"), "plant.gp2d02.ready_time_ns",
+                              minimum=1, integer=True))
+
+
 def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     psoc = section(scenario, "psoc")
     check_keys(psoc, PSOC_TABLES, "psoc")
@@ -196,5 +203,5 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
             i2c_speed_hz=per.int("i2c_speed_hz", 100_000, minimum=1000, maximum=1_000_000),
             uart_baud=per.int("uart_baud", 115_200, minimum=300),
             uart_tx_buffer_bytes=per.int("uart_tx_buffer_bytes", 256, minimum=4),
-            gp2d02_conversion_ns=_ns(per.num("gp2d02_conversion_ms", 70, minimum=1) * 1000)),
+            gp2d02_conversion_ns=gp2d02_ready_ns(scenario)),
     )

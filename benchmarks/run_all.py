@@ -1,0 +1,12 @@
+"""Every benchmark of docs/performance.md, one after the other: ``make bench``."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+for script in ("bench_rtos.py", "bench_plant.py", "bench_can.py", "bench_network.py"):
+    print(f"\n## {script}\n", flush=True)
+    code = subprocess.call([sys.executable, str(HERE / script)])
+    if code:
+        sys.exit(code)

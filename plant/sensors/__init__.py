@@ -1,0 +1,1 @@
+"""The physics of the robot's sensors: what each one would output, not how it is read."""
