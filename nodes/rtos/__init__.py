@@ -1,0 +1,29 @@
+"""RTOS emulation: a FreeRTOS-semantics kernel on a virtual CPU, its trace, its analysis.
+
+Kernel side (this package's kernel modules): ``Kernel``/``KernelConfig`` run task
+and ISR generators; ``PeriodicTimer`` is a hardware timer; the syscalls are what
+bodies yield. See docs/rtos.md, "Kernel semantics".
+"""
+
+from .config import KernelConfig
+from .kernel import IDLE_NAME, SYSTICK_NAME, Kernel
+from .objects import (
+    BLOCKED, DELETED, READY, RUNNING, SUSPENDED, Interrupt, KernelError, Mutex, Queue,
+    Semaphore, Task,
+)
+from .syscalls import (
+    PORT_MAX_DELAY, DelayUntilRef, compute, delay, delay_until, give, give_from_isr,
+    job_end, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, send,
+    send_from_isr, suspend, take, unlock,
+)
+from .timers import PeriodicTimer
+from .trace import TraceEvent, read_trace, write_trace
+
+__all__ = [
+    "BLOCKED", "DELETED", "IDLE_NAME", "PORT_MAX_DELAY", "READY", "RUNNING", "SUSPENDED",
+    "SYSTICK_NAME", "DelayUntilRef", "Interrupt", "Kernel", "KernelConfig", "KernelError",
+    "Mutex", "PeriodicTimer", "Queue", "Semaphore", "Task", "TraceEvent", "compute", "delay",
+    "delay_until", "give", "give_from_isr", "job_end", "lock", "notify_give",
+    "notify_give_from_isr", "notify_take", "read_trace", "receive",
+    "resume", "send", "send_from_isr", "suspend", "take", "unlock", "write_trace",
+]

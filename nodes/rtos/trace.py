@@ -11,13 +11,15 @@ kind                name                 arg
 ==================  ===================  ==============================================
 ``task_create``     task                 priority (int)
 ``task_state``      task                 new state: "running", "ready", "blocked",
-                                         "suspended" (traceTASK_SWITCHED_IN/OUT,
-                                         traceMOVED_TASK_TO_READY_STATE, ...)
+                                         "suspended", "deleted" (traceTASK_SWITCHED_IN/OUT,
+                                         traceMOVED_TASK_TO_READY_STATE, ...; "deleted"
+                                         when a body returns: traceTASK_DELETE)
 ``priority``        task                 new effective priority (mutex inheritance)
 ``release``         task                 None: a job of the task was released
 ``release_lost``    task                 None: a release was lost (semaphore full)
-``job_end``         task                 None: the job released last has completed
-``isr_enter``       isr                  None (traceISR_ENTER)
+``job_end``         task                 None: the oldest unfinished job has completed (FIFO)
+``isr_enter``       isr                  None (traceISR_ENTER); "SysTick" when the
+                                         tick handler has a cost (tick_isr_ns > 0)
 ``isr_exit``        isr                  None (traceISR_EXIT)
 ``tick``            "tick"               tick count after the increment
 ``sem_give``        semaphore/queue      giver (task or isr name)
@@ -27,7 +29,9 @@ kind                name                 arg
 ``mutex_lock``      mutex                task
 ``mutex_unlock``    mutex                task
 ``pin``             pin (e.g. "psoc.gp2d02_vin")  new level or value (int)
-``mark``            free label           free value (firmware annotations)
+``mark``            free label           free value (firmware annotations); the
+                                         kernel writes "stack_overflow" (arg: task)
+                                         at switch-out (configCHECK_FOR_STACK_OVERFLOW)
 ==================  ===================  ==============================================
 
 Records are ordered by time, then by the order the kernel produced them.

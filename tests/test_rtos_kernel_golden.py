@@ -1,0 +1,891 @@
+"""Single-rule kernel scenarios against timelines computed by hand.
+
+Each scenario isolates one FreeRTOS rule (reference/rtos.md §1, §6.1). The
+expected timeline was derived on paper from the rule, not by running the
+kernel; the comment above each explains the derivation. The comparison is
+event for event, 0 ns tolerance.
+
+Timeline notation, one instant per line: ``<t_ns> <item>; <item>; ...`` where
+an item is ``<task> <state>`` (a task_state record) or ``<kind> <name> [<arg>]``.
+Records before the scheduler starts (task creation) are not compared; tick
+records are compared only where the scenario says so.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from nodes.rtos import (
+    DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, compute, delay, delay_until, give,
+    give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, send,
+    suspend, take, unlock,
+)
+from nodes.rtos.trace import TraceEvent
+
+MS = 1_000_000
+STATES = {"running", "ready", "blocked", "suspended", "deleted"}
+SCENARIOS = {}
+
+
+def scenario(*, until, ticks=False, **config):
+    """Register ``build(k)`` with the run length and kernel config it needs."""
+    def register(build):
+        SCENARIOS[build.__name__] = (build, until, ticks, config)
+        return build
+    return register
+
+
+def _arg(token):
+    literals = {"None": None, "True": True, "False": False}
+    if token in literals:
+        return literals[token]
+    try:
+        return int(token)
+    except ValueError:
+        return token
+
+
+def parse_timeline(text):
+    out = []
+    for line in text.strip().splitlines():
+        t_text, _, rest = line.strip().partition(" ")
+        t = int(t_text)
+        for item in rest.split(";"):
+            words = item.split()
+            if words[-1] in STATES and len(words) == 2:
+                out.append(TraceEvent(t, "task_state", words[0], words[1]))
+            else:
+                arg = _arg(words[2]) if len(words) > 2 else None
+                out.append(TraceEvent(t, words[0], words[1], arg))
+    return out
+
+
+def run_scenario(name):
+    build, until, ticks, config = SCENARIOS[name]
+    k = Kernel(KernelConfig(**config))
+    build(k)
+    k.start()
+    first = len(k.trace) - 1           # the first task_state running
+    k.run_until(until)
+    return k, [ev for ev in k.trace[first:] if ticks or ev.kind != "tick"]
+
+
+def once(*calls):
+    """A body that yields ``calls`` in order and then suspends itself."""
+    def body():
+        for call in calls:
+            yield call
+        yield suspend()
+    return body
+
+
+def hw_at(k, t_ns, *irqs):
+    k.schedule_hardware(t_ns, lambda: [k.pend_interrupt(i) for i in irqs])
+
+
+# ---------------------------------------------------------------- scenarios
+# Each docstring is the expected timeline.
+
+
+@scenario(until=5 * MS)
+def preemption_on_task_give(k):
+    """
+    0 H running; H blocked; L running
+    1000000 sem_give s L; H ready; L ready; H running; sem_take s H
+    1500000 H blocked; L running
+    2500000 L suspended; idle running
+    """
+    # H (P2) blocks on s at 0; L (P1) gives at 1 ms: H > L so the give
+    # switches inside the call (queueYIELD_IF_USING_PREEMPTION).
+    s = k.create_binary_semaphore("s")
+    k.create_task("L", 1, once(compute(MS), give(s), compute(MS)))
+
+    def h():
+        while True:
+            yield take(s)
+            yield compute(MS // 2)
+    k.create_task("H", 2, h)
+
+
+def _isr_give_set(k, yield_from_isr, pend_ns):
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield compute(10_000)
+        yield give_from_isr(s, yield_from_isr=yield_from_isr)
+    k.create_interrupt("irq", 5, isr)
+    k.create_task("L", 1, once(compute(10 * MS)))
+
+    def h():
+        while True:
+            yield take(s)
+            yield compute(100_000)
+    k.create_task("H", 2, h, release=s)
+    hw_at(k, pend_ns, "irq")
+
+
+@scenario(until=2 * MS)
+def give_from_isr_with_yield(k):
+    """
+    0 H running; H blocked; L running
+    300000 isr_enter irq
+    310000 sem_give s irq; release H; H ready; isr_exit irq; L ready; H running; sem_take s H
+    410000 job_end H; H blocked; L running
+    """
+    # portYIELD_FROM_ISR(pdTRUE): PendSV runs right after the ISR exits.
+    _isr_give_set(k, True, 300_000)
+
+
+@scenario(until=2 * MS)
+def give_from_isr_without_yield(k):
+    """
+    0 H running; H blocked; L running
+    300000 isr_enter irq
+    310000 sem_give s irq; release H; H ready; isr_exit irq
+    1000000 L ready; H running; sem_take s H
+    1100000 job_end H; H blocked; L running
+    """
+    # No yield request: xYieldPending makes the next tick (1 ms) switch,
+    # 690 us late (at most one tick).
+    _isr_give_set(k, False, 300_000)
+
+
+@scenario(until=8 * MS, ticks=True)
+def round_robin_time_slicing(k):
+    """
+    0 C running
+    1000000 tick tick 1; C ready; A running
+    2000000 tick tick 2; A ready; B running
+    3000000 tick tick 3; B ready; C running
+    4000000 tick tick 4; C ready; A running
+    5000000 tick tick 5; A ready; B running
+    6000000 tick tick 6; B ready; C running
+    6500000 C suspended; A running
+    7000000 tick tick 7; A ready; B running
+    7500000 B suspended; A running; A suspended; idle running
+    """
+    # C runs first: before the scheduler starts pxCurrentTCB follows the last
+    # created task of the top priority. pxIndex is still on the end marker, so
+    # the first slice goes to A (list order A, B, C). C ends mid-slice at 6.5 ms;
+    # removal steps pxIndex back to B, next is A; A's 0 ns remainder at 7 ms
+    # loses to the tick (tick before task continuation).
+    for name in "ABC":
+        k.create_task(name, 1, once(compute(5 * MS // 2)))
+
+
+@scenario(until=8 * MS, time_slicing=False)
+def preempted_task_loses_its_turn(k):
+    """
+    0 H running; H blocked; A running
+    1000000 H ready; A ready; H running
+    1500000 H suspended; B running
+    4500000 B suspended; A running
+    6500000 A suspended; idle running
+    """
+    # A is preempted by H but stays under pxIndex; when H suspends,
+    # listGET_OWNER_OF_NEXT_ENTRY advances to B (reference §0.2).
+    k.create_task("A", 1, once(compute(3 * MS)))
+    k.create_task("B", 1, once(compute(3 * MS)))
+    k.create_task("H", 2, once(delay(1), compute(MS // 2)))
+
+
+def _equal_tick_unblock(k):
+    k.create_task("A", 1, once(compute(5 * MS)))
+    k.create_task("B", 1, once(delay(2), compute(MS)))
+
+
+@scenario(until=8 * MS, time_slicing=False, tick_unblock_preempts_equal=False)
+def tick_unblock_equal_priority_v11(k):
+    """
+    0 B running; B blocked; A running
+    2000000 B ready
+    5000000 A suspended; B running
+    6000000 B suspended; idle running
+    """
+    # V10.5.1+ (PR #568): the tick switches only for priority > current.
+    _equal_tick_unblock(k)
+
+
+@scenario(until=8 * MS, time_slicing=False, tick_unblock_preempts_equal=True)
+def tick_unblock_equal_priority_v10(k):
+    """
+    0 B running; B blocked; A running
+    2000000 B ready; A ready; B running
+    3000000 B suspended; A running
+    6000000 A suspended; idle running
+    """
+    # Up to V10.5.0 ('>='): the tick switches; B was inserted before pxIndex
+    # (on A), next wraps to B.
+    _equal_tick_unblock(k)
+
+
+@scenario(until=5 * MS, time_slicing=False)
+def api_unblock_equal_priority_does_not_preempt(k):
+    """
+    0 B running; B blocked; A running
+    1500000 sem_give s A; B ready
+    2500000 A suspended; B running; sem_take s B
+    3500000 B suspended; idle running
+    """
+    # xTaskRemoveFromEventList yields only for a strictly higher priority.
+    s = k.create_binary_semaphore("s")
+    k.create_task("A", 1, once(compute(3 * MS // 2), give(s), compute(MS)))
+    k.create_task("B", 1, once(take(s), compute(MS)))
+
+
+@scenario(until=5 * MS)
+def task_delay_n_minus_1_to_n(k):
+    """
+    0 T running
+    300000 T blocked; idle running
+    2000000 release T; T ready; idle ready; T running
+    2700000 job_end T; T blocked; idle running
+    4000000 release T; T ready; idle ready; T running; T suspended; idle running
+    """
+    # vTaskDelay(2) at 0.3 ms (tick 0) wakes at tick 2: blocked 1.7 ms; at
+    # 2.7 ms (tick 2) it wakes at tick 4: blocked 1.3 ms; both in (1, 2] ticks.
+    # The first delay emits no job_end (no job was released yet).
+    k.create_task("T", 1, once(compute(300_000), delay(2), compute(700_000), delay(2)),
+                  release="delay")
+
+
+@scenario(until=7 * MS)
+def delay_until_catch_up(k):
+    """
+    0 T running
+    1500000 T blocked; idle running
+    2000000 release T; T ready; idle ready; T running; mark du True
+    4500000 job_end T; release T; mark du False
+    4700000 job_end T; T blocked; idle running
+    6000000 release T; T ready; idle ready; T running; mark du True
+    6200000 job_end T; T blocked; idle running
+    """
+    # Period 2 ticks. The 2.5 ms job overruns: at 4.5 ms (tick 4) the wake
+    # tick 4 has passed, so xTaskDelayUntil returns pdFALSE without blocking
+    # and the next wake is 6 (prev + inc, no resynchronisation).
+    def body():
+        ref = DelayUntilRef()
+        for c in (3 * MS // 2, 5 * MS // 2, MS // 5, MS // 5):
+            yield compute(c)
+            ok = yield delay_until(ref, 2)
+            k.mark("du", ok)
+    k.create_task("T", 1, body, release="delay")
+
+
+@scenario(until=3 * MS)
+def binary_semaphore_lost_give(k):
+    """
+    0 T running; T blocked; idle running
+    200000 isr_enter irq; sem_give s irq; release T; T ready; isr_exit irq; idle ready; T running; sem_take s T
+    400000 isr_enter irq; sem_give s irq; release T; isr_exit irq
+    600000 isr_enter irq; sem_give_failed s irq; release_lost T; isr_exit irq
+    1200000 job_end T; sem_take s T
+    2200000 job_end T; T blocked; idle running
+    """
+    # The third give finds the binary semaphore full: errQUEUE_FULL, a lost
+    # release (Book §7.4.4). The second is consumed at once by the next take.
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+
+    def t():
+        while True:
+            yield take(s)
+            yield compute(MS)
+    k.create_task("T", 1, t, release=s)
+    for t_ns in (200_000, 400_000, 600_000):
+        hw_at(k, t_ns, "irq")
+
+
+@scenario(until=6 * MS)
+def mutex_priority_inheritance(k):
+    """
+    0 H running; H blocked; M running; M blocked; L running; mutex_lock m L
+    1000000 H ready; M ready; L ready; H running; priority L 3; H blocked; L running
+    2000000 mutex_unlock m L; priority L 1; H ready; L ready; H running; mutex_lock m H
+    2500000 mutex_unlock m H; H suspended; M running
+    3500000 M suspended; L running
+    4500000 L suspended; idle running
+    """
+    # H blocks on L's mutex: L inherits P3, so M (P2, ready since 1 ms) cannot
+    # run; unlock disinherits and switches to H.
+    m = k.create_mutex("m")
+    k.create_task("L", 1, once(lock(m), compute(2 * MS), unlock(m), compute(MS)))
+    k.create_task("M", 2, once(delay(1), compute(MS)))
+    k.create_task("H", 3, once(delay(1), lock(m), compute(MS // 2), unlock(m)))
+
+
+@scenario(until=9 * MS)
+def mutex_disinherit_only_when_all_released(k):
+    """
+    0 H running; H blocked; M running; M blocked; L running; mutex_lock m1 L; mutex_lock m2 L
+    1000000 H ready; M ready; L ready; H running; priority L 3; H blocked; L running
+    2000000 mutex_unlock m2 L; H ready
+    3000000 L ready; H running; mutex_lock m2 H
+    3500000 mutex_unlock m2 H; H suspended; L running; mutex_unlock m1 L; priority L 1; L ready; M running
+    6500000 M suspended; L running
+    7500000 L suspended; idle running
+    """
+    # Releasing m2 (the mutex H waits for) keeps P3 while m1 is held
+    # (uxMutexesHeld != 0, Book §8.3.3); H is equal so it waits for the 3 ms
+    # time slice. Releasing m1 drops L to P1 and M runs.
+    m1 = k.create_mutex("m1")
+    m2 = k.create_mutex("m2")
+    k.create_task("L", 1, once(lock(m1), lock(m2), compute(2 * MS), unlock(m2), compute(MS),
+                               unlock(m1), compute(MS)))
+    k.create_task("M", 2, once(delay(1), compute(3 * MS)))
+    k.create_task("H", 3, once(delay(1), lock(m2), compute(MS // 2), unlock(m2)))
+
+
+@scenario(until=9 * MS)
+def mutex_timeout_disinherits(k):
+    """
+    0 H running; H blocked; M running; M blocked; L running; mutex_lock m L
+    1000000 H ready; M ready; L ready; H running; priority L 3; H blocked; L running
+    3000000 H ready; L ready; H running; sem_timeout m H; priority L 1; mark lock False; H suspended; M running
+    6000000 M suspended; L running
+    8000000 mutex_unlock m L; L suspended; idle running
+    """
+    # H's lock times out at tick 3; L holds one mutex, so
+    # vTaskPriorityDisinheritAfterTimeout drops it to P1 and M runs first.
+    m = k.create_mutex("m")
+    k.create_task("L", 1, once(lock(m), compute(5 * MS), unlock(m)))
+    k.create_task("M", 2, once(delay(1), compute(3 * MS)))
+
+    def h():
+        yield delay(1)
+        ok = yield lock(m, 2)
+        k.mark("lock", ok)
+        yield suspend()
+    k.create_task("H", 3, h)
+
+
+@scenario(until=5 * MS)
+def queue_receive_timeout_and_full_send(k):
+    """
+    0 C running; C blocked; P running
+    2000000 C ready; P ready; C running; sem_timeout q C; mark got None; C blocked; P running
+    2500000 sem_give q P; C ready; P ready; C running; sem_take q C; mark got a; C suspended; P running; sem_give q P; sem_give_failed q P; P blocked; idle running
+    4000000 P ready; idle ready; P running; sem_give_failed q P; mark sent False; P suspended; idle running
+    """
+    # C's receive(q, 2) times out at tick 2; its receive(q, 1) is served by P's
+    # send at 2.5 ms. P then fills q (b), fails at once on c (timeout 0) and
+    # times out after 2 ticks on d.
+    q = k.create_queue("q", 1)
+
+    def c():
+        for timeout in (2, 1):
+            item = yield receive(q, timeout)
+            k.mark("got", item)
+        yield suspend()
+
+    def p():
+        yield compute(5 * MS // 2)
+        for item in "abc":
+            yield send(q, item, 0)
+        ok = yield send(q, "d", 2)
+        k.mark("sent", ok)
+        yield suspend()
+    k.create_task("P", 1, p)
+    k.create_task("C", 2, c)
+
+
+@scenario(until=3 * MS)
+def queue_blocked_sender_woken_by_receive(k):
+    """
+    0 S running; sem_give q S; S blocked; R running
+    1500000 sem_take q R; S ready; R ready; S running; sem_give q S; mark sent True; S suspended; R running; mark got x; sem_take q R; mark got y; R suspended; idle running
+    """
+    # A receive frees a slot and wakes the higher-priority blocked sender
+    # (xTasksWaitingToSend), which preempts the receiver.
+    q = k.create_queue("q", 1)
+
+    def s():
+        yield send(q, "x")
+        ok = yield send(q, "y")
+        k.mark("sent", ok)
+        yield suspend()
+
+    def r():
+        yield compute(3 * MS // 2)
+        for _ in range(2):
+            item = yield receive(q)
+            k.mark("got", item)
+        yield suspend()
+    k.create_task("R", 1, r)
+    k.create_task("S", 2, s)
+
+
+@scenario(until=2 * MS)
+def counting_semaphore(k):
+    """
+    0 T running; T blocked; idle running
+    100000 isr_enter irq; sem_give c irq; release T; T ready; isr_exit irq; idle ready; T running; sem_take c T
+    200000 isr_enter irq; sem_give c irq; release T; isr_exit irq
+    300000 isr_enter irq; sem_give c irq; release T; isr_exit irq
+    400000 isr_enter irq; sem_give_failed c irq; release_lost T; isr_exit irq
+    600000 job_end T; sem_take c T
+    1100000 job_end T; sem_take c T
+    1600000 job_end T; T blocked; idle running
+    """
+    # max_count 2: gives at 0.2 and 0.3 ms are banked, the one at 0.4 ms is lost.
+    c = k.create_counting_semaphore("c", max_count=2, initial=0)
+
+    def isr():
+        yield give_from_isr(c)
+    k.create_interrupt("irq", 5, isr)
+
+    def t():
+        while True:
+            yield take(c)
+            yield compute(MS // 2)
+    k.create_task("T", 1, t, release=c)
+    for t_ns in (100_000, 200_000, 300_000, 400_000):
+        hw_at(k, t_ns, "irq")
+
+
+@scenario(until=2 * MS)
+def nested_isrs_by_nvic_priority(k):
+    """
+    0 T running
+    100000 isr_enter low
+    150000 isr_enter high
+    180000 isr_exit high
+    230000 isr_exit low; isr_enter peer
+    250000 isr_exit peer
+    500000 isr_enter high
+    530000 isr_exit high; isr_enter low
+    630000 isr_exit low; isr_enter peer
+    650000 isr_exit peer
+    1300000 T suspended; idle running
+    """
+    # high (level 5) nests in low (6); peer (6) pended at 160 us waits for low
+    # to exit (equal priority never preempts). At 500 us all three are pended
+    # together (in the order peer, low, high): taken by (level, IRQn). T's
+    # 1 ms compute resumes exactly: 100 + 250 + 650 us.
+    def isr(ns):
+        def handler():
+            yield compute(ns)
+        return handler
+    k.create_interrupt("low", 6, isr(100_000))
+    k.create_interrupt("high", 5, isr(30_000))
+    k.create_interrupt("peer", 6, isr(20_000))
+    k.create_task("T", 1, once(compute(MS)))
+    hw_at(k, 100_000, "low")
+    hw_at(k, 150_000, "high")
+    hw_at(k, 160_000, "peer")
+    hw_at(k, 500_000, "peer", "low", "high")
+
+
+@scenario(until=4 * MS)
+def compute_preempted_and_resumed_exactly(k):
+    """
+    0 H running; H blocked; L running
+    1000000 H ready; L ready; H running
+    1123457 H blocked; L running
+    2000000 H ready; L ready; H running
+    2123457 H suspended; L running
+    3580247 L suspended; idle running
+    """
+    # L needs 3 333 333 ns: 1 000 000 + 876 543 before 2 ms, 1 456 790 after.
+    k.create_task("L", 1, once(compute(3_333_333)))
+    k.create_task("H", 2, once(delay(1), compute(123_457), delay(1), compute(123_457)))
+
+
+@scenario(until=5_500_000, ticks=True, time_slicing=False)
+def time_slicing_off(k):
+    """
+    0 B running
+    1000000 tick tick 1
+    2000000 tick tick 2
+    2500000 B suspended; A running
+    3000000 tick tick 3
+    4000000 tick tick 4
+    5000000 tick tick 5
+    5000000 A suspended; idle running
+    """
+    # configUSE_TIME_SLICING = 0: equal priorities run to completion.
+    k.create_task("A", 1, once(compute(5 * MS // 2)))
+    k.create_task("B", 1, once(compute(5 * MS // 2)))
+
+
+@scenario(until=2_900_000, ticks=True)
+def time_slice_lasts_to_the_next_tick(k):
+    """
+    0 C running
+    600000 C suspended; A running
+    1000000 tick tick 1; A ready; B running
+    2000000 tick tick 2; B ready; A running
+    2600000 A suspended; B running; B suspended; idle running
+    """
+    # A starts mid-period and gets 0.4 ms (Book Fig 4.19). B's compute ends
+    # exactly at 2 ms: the tick's switch comes first, B resumes with 0 ns left.
+    k.create_task("A", 1, once(compute(MS)))
+    k.create_task("B", 1, once(compute(MS)))
+    k.create_task("C", 1, once(compute(600_000)))
+
+
+@scenario(until=4 * MS, context_switch_ns=10_000)
+def context_switch_cost(k):
+    """
+    0 H running; H blocked; L running
+    1010000 sem_give s L; H ready; L ready; H running
+    1020000 sem_take s H
+    1520000 H blocked; L running
+    2530000 L suspended; idle running
+    """
+    # 10 us per switch, charged to the incoming task before it continues; the
+    # first task started by the scheduler pays none.
+    s = k.create_binary_semaphore("s")
+    k.create_task("L", 1, once(compute(MS), give(s), compute(MS)))
+
+    def h():
+        while True:
+            yield take(s)
+            yield compute(MS // 2)
+    k.create_task("H", 2, h)
+
+
+@scenario(until=2_500_000, ticks=True, tick_isr_ns=5_000)
+def tick_isr_cost(k):
+    """
+    0 T running
+    1000000 isr_enter SysTick; tick tick 1
+    1005000 isr_exit SysTick
+    2000000 isr_enter SysTick; tick tick 2
+    2005000 isr_exit SysTick
+    2010000 T suspended; idle running
+    """
+    # Each SysTick takes 5 us from the running task: 2 ms of work ends at 2.010 ms.
+    k.create_task("T", 1, once(compute(2 * MS)))
+
+
+@scenario(until=MS, isr_entry_ns=1_000, isr_exit_ns=500)
+def isr_entry_exit_cost(k):
+    """
+    0 H running; H blocked; L running
+    100000 isr_enter irq
+    103000 sem_give s irq; release H; H ready
+    103500 isr_exit irq; L ready; H running; sem_take s H
+    203500 job_end H; H blocked; L running
+    """
+    # Entry (1 us) + body (2 us) + exit (0.5 us); the switch follows the exit.
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield compute(2_000)
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    k.create_task("L", 1, once(compute(10 * MS)))
+
+    def h():
+        while True:
+            yield take(s)
+            yield compute(100_000)
+    k.create_task("H", 2, h, release=s)
+    hw_at(k, 100_000, "irq")
+
+
+@scenario(until=2_500_000, ticks=True, tick_isr_ns=1_000)
+def same_instant_irq_and_systick_order(k):
+    """
+    0 idle running
+    1000000 isr_enter SysTick; tick tick 1
+    1001000 isr_exit SysTick; isr_enter t7
+    1001500 isr_exit t7
+    2000000 isr_enter t5
+    2000500 isr_exit t5; isr_enter SysTick; tick tick 2
+    2001500 isr_exit SysTick; isr_enter t7
+    2002000 isr_exit t7
+    """
+    # At one instant: by NVIC level, then exception number: a level-5 IRQ,
+    # then SysTick (level 7, exception 15), then a level-7 IRQ (16 + IRQn).
+    def isr():
+        yield compute(500)
+    k.create_interrupt("t7", 7, isr)
+    k.create_interrupt("t5", 5, isr)
+    PeriodicTimer(k, "t7", period_ns=MS, offset_ns=MS)
+    hw_at(k, 2 * MS, "t5")
+
+
+@scenario(until=3 * MS)
+def suspend_and_resume(k):
+    """
+    0 A running
+    500000 A suspended; B running
+    1500000 A ready; B ready; A running
+    2000000 B suspended; A suspended; idle running
+    """
+    # vTaskResume of a higher priority preempts; vTaskSuspend of a ready task
+    # takes it off its ready list.
+    k.create_task("B", 1, once(compute(MS), resume("A"), compute(MS)))
+    k.create_task("A", 2, once(compute(MS // 2), suspend(), compute(MS // 2), suspend("B")))
+
+
+def _resume_equal(k):
+    k.create_task("B", 1, once(compute(3 * MS // 2), resume("A"), compute(MS)))
+    k.create_task("A", 1, once(suspend(), compute(MS // 2)))
+
+
+@scenario(until=4 * MS, time_slicing=False, resume_preempts_equal=False)
+def resume_equal_priority_v11(k):
+    """
+    0 A running; A suspended; B running
+    1500000 A ready
+    2500000 B suspended; A running
+    3000000 A suspended; idle running
+    """
+    # V10.6.0+ (PR #603): vTaskResume does not preempt an equal priority.
+    _resume_equal(k)
+
+
+@scenario(until=4 * MS, time_slicing=False, resume_preempts_equal=True)
+def resume_equal_priority_v10(k):
+    """
+    0 A running; A suspended; B running
+    1500000 A ready; B ready; A running
+    2000000 A suspended; B running
+    3000000 B suspended; idle running
+    """
+    # Older kernels ('>='): the resume switches; pxIndex wraps to A.
+    _resume_equal(k)
+
+
+@scenario(until=2 * MS)
+def idle_yields_to_priority_zero_task(k):
+    """
+    0 idle running; idle ready; U running
+    500000 U blocked; idle running
+    1000000 U ready; idle ready; U running
+    1500000 U suspended; idle running
+    """
+    # The idle task is created last at P0, so it is pxCurrentTCB at start
+    # ('<='); configIDLE_SHOULD_YIELD makes it hand over at once.
+    k.create_task("U", 0, once(compute(MS // 2), delay(1), compute(MS // 2)))
+
+
+@scenario(until=3 * MS, time_slicing=False, idle_should_yield=False)
+def idle_that_never_yields_starves_priority_zero(k):
+    """
+    0 idle running
+    """
+    # configIDLE_SHOULD_YIELD = 0 and no time slicing: a P0 task never runs.
+    k.create_task("U", 0, once(compute(MS)))
+
+
+@scenario(until=MS)
+def event_list_priority_then_fifo(k):
+    """
+    0 W4 running; W4 blocked; W2 running; W2 blocked; W1 running; W1 blocked; W3 running; W3 blocked; idle running
+    100000 isr_enter irq; sem_give s irq; W4 ready; isr_exit irq; idle ready; W4 running; sem_take s W4; W4 suspended; idle running
+    200000 isr_enter irq; sem_give s irq; W2 ready; isr_exit irq; idle ready; W2 running; sem_take s W2; W2 suspended; idle running
+    300000 isr_enter irq; sem_give s irq; W1 ready; isr_exit irq; idle ready; W1 running; sem_take s W1; W1 suspended; idle running
+    400000 isr_enter irq; sem_give s irq; W3 ready; isr_exit irq; idle ready; W3 running; sem_take s W3; W3 suspended; idle running
+    """
+    # Waiters block in the order W4, W2, W1, W3 (start order); gives wake the
+    # highest priority first, FIFO among equals (vListInsert).
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    for name, prio in (("W1", 1), ("W2", 2), ("W3", 1), ("W4", 2)):
+        k.create_task(name, prio, once(take(s)))
+    for t_ns in (100_000, 200_000, 300_000, 400_000):
+        hw_at(k, t_ns, "irq")
+
+
+@scenario(until=3 * MS)
+def woken_task_retries_when_semaphore_was_taken(k):
+    """
+    0 B running; B blocked; A running
+    1000000 sem_give s A; B ready; sem_take s A
+    2000000 A ready; B running; B blocked; A running; A suspended; idle running
+    """
+    # B (equal priority) is woken by A's give but A takes the semaphore back
+    # before B runs; B's xQueueSemaphoreTake loop finds it empty and blocks
+    # again (no hand-off in FreeRTOS) when the 2 ms time slice gives it the CPU.
+    s = k.create_binary_semaphore("s")
+    k.create_task("A", 1, once(compute(MS), give(s), take(s), compute(MS)))
+    k.create_task("B", 1, once(take(s)))
+
+
+@scenario(until=2 * MS)
+def body_return_deletes_task(k):
+    """
+    0 T running
+    500000 T deleted; idle running
+    """
+    # A body that returns is vTaskDelete(NULL).
+    def t():
+        yield compute(MS // 2)
+    k.create_task("T", 1, t)
+
+
+@scenario(until=5 * MS)
+def notify_from_isr_lost_release_and_timeout(k):
+    """
+    0 T running; T blocked; L running
+    200000 isr_enter irq; sem_give T.notify irq; release T; T ready; isr_exit irq; L ready; T running; sem_take T.notify T; mark v 1
+    400000 isr_enter irq; sem_give T.notify irq; release T; isr_exit irq
+    500000 isr_enter irq; sem_give T.notify irq; release_lost T; isr_exit irq
+    700000 job_end T; sem_take T.notify T; mark v 2
+    1200000 job_end T; T blocked; L running
+    4000000 T ready; L ready; T running; sem_timeout T.notify T; mark v 0
+    4500000 T blocked; L running
+    """
+    # vTaskNotifyGiveFromISR as a binary semaphore: ulTaskNotifyTake(pdTRUE)
+    # returns 2 after two gives (one release lost); the third take, at tick 1
+    # with a 3-tick timeout, returns 0 at tick 4.
+    def isr():
+        yield notify_give_from_isr("T")
+    k.create_interrupt("irq", 5, isr)
+    k.create_task("L", 1, once(compute(10 * MS)))
+
+    def t():
+        while True:
+            value = yield notify_take(True, 3)
+            k.mark("v", value)
+            yield compute(MS // 2)
+    k.create_task("T", 2, t, release="notify")
+    for t_ns in (200_000, 400_000, 500_000):
+        hw_at(k, t_ns, "irq")
+
+
+@scenario(until=2 * MS)
+def notify_give_counts_and_preempts(k):
+    """
+    0 H running; H blocked; L running
+    1000000 sem_give H.notify L; H ready; L ready; H running; sem_take H.notify H; mark v 1; H blocked; L running; sem_give H.notify L; H ready; L ready; H running; sem_take H.notify H; mark v 1; H suspended; L running; sem_give H.notify L; L suspended; idle running
+    """
+    # xTaskNotifyGive wakes the higher waiter inside the call; with
+    # clear_on_exit=False each take consumes one; a give to a task that is not
+    # waiting only counts.
+    def h():
+        for _ in range(2):
+            value = yield notify_take(False)
+            k.mark("v", value)
+        yield suspend()
+    k.create_task("L", 1, once(compute(MS), notify_give("H"), notify_give("H"), notify_give("H")))
+    k.create_task("H", 2, h)
+
+
+def _table2_first_jobs(k):
+    kin = k.create_binary_semaphore("kin_release")
+    mot = k.create_binary_semaphore("motor_release")
+    i2c = k.create_mutex("i2c")
+
+    def released(sem, ns):
+        def body():
+            while True:
+                yield take(sem)
+                yield compute(ns)
+        return body
+
+    def timer_isr(sem):
+        def isr():
+            yield compute(2_000)
+            yield give_from_isr(sem)
+        return isr
+
+    def distance():
+        while True:
+            k.trace_pin("psoc.gp2d02_vin", 0)
+            yield delay(70)
+            yield compute(3 * MS)
+            k.trace_pin("psoc.gp2d02_vin", 1)
+
+    def i2c_sensor(period, ns):
+        def body():
+            ref = DelayUntilRef()
+            while True:
+                yield lock(i2c)
+                yield compute(ns)
+                yield unlock(i2c)
+                yield delay_until(ref, period)
+        return body
+    k.create_task("kinematic", 3, released(kin, 2 * MS), release=kin)
+    k.create_task("motor", 2, released(mot, 400_000), release=mot)
+    k.create_task("distance", 3, distance, release="delay")
+    k.create_task("compass", 1, i2c_sensor(100, 1_500_000), release="delay")
+    k.create_task("accel", 1, i2c_sensor(20, 300_000), release="delay")
+    k.create_interrupt("kin_timer", 5, timer_isr(kin))
+    k.create_interrupt("motor_timer", 5, timer_isr(mot))
+    PeriodicTimer(k, "kin_timer", period_ns=50 * MS)
+    PeriodicTimer(k, "motor_timer", period_ns=10 * MS)
+
+
+@scenario(until=21 * MS)
+def table2_first_21_ms(k):
+    """
+    0 distance running; isr_enter kin_timer
+    2000 sem_give kin_release kin_timer; release kinematic; isr_exit kin_timer; isr_enter motor_timer
+    4000 sem_give motor_release motor_timer; release motor; isr_exit motor_timer; pin psoc.gp2d02_vin 0; distance blocked; kinematic running; sem_take kin_release kinematic
+    2004000 job_end kinematic; kinematic blocked; motor running; sem_take motor_release motor
+    2404000 job_end motor; motor blocked; compass running; mutex_lock i2c compass
+    3000000 compass ready; accel running; accel blocked; compass running
+    3904000 mutex_unlock i2c compass; accel ready; compass blocked; accel running; mutex_lock i2c accel
+    4204000 mutex_unlock i2c accel; accel blocked; idle running
+    10000000 isr_enter motor_timer
+    10002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; idle ready; motor running; sem_take motor_release motor
+    10402000 job_end motor; motor blocked; idle running
+    20000000 isr_enter motor_timer
+    20002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; release accel; accel ready; idle ready; motor running; sem_take motor_release motor
+    20402000 job_end motor; motor blocked; accel running; mutex_lock i2c accel
+    20702000 mutex_unlock i2c accel; job_end accel; accel blocked; idle running
+    """
+    # The Table 2 set (bench_rtos.py, without uart) from the synchronous start:
+    # distance runs first (last created at P3); both timer ISRs pend at 0 and run
+    # by IRQn; the gives find no waiter (the tasks have not run yet), so the
+    # first takes succeed at once. compass and accel share the I2C mutex at P1:
+    # the 3 ms slice hands the CPU to accel, which blocks on the mutex without
+    # inheritance (equal priority). At 20 ms the tick waits behind the motor ISR
+    # (level 5 before SysTick), then wakes accel, which runs after motor.
+    _table2_first_jobs(k)
+
+
+def test_table2_tick_waits_behind_the_timer_isr():
+    _, trace = run_scenario_with_ticks("table2_first_21_ms")
+    ticks = {ev.arg: ev.t_ns for ev in trace if ev.kind == "tick"}
+    assert ticks[9] == 9 * MS and ticks[10] == 10 * MS + 2_000 and ticks[20] == 20 * MS + 2_000
+
+
+def run_scenario_with_ticks(name):
+    build, until, _, config = SCENARIOS[name]
+    k = Kernel(KernelConfig(**config))
+    build(k)
+    k.run_until(until)
+    return k, k.trace
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_golden_timeline(name):
+    build = SCENARIOS[name][0]
+    expected = parse_timeline(build.__doc__)
+    _, actual = run_scenario(name)
+    assert actual == expected
+
+
+def test_at_least_25_scenarios():
+    assert len(SCENARIOS) >= 25
+
+
+VERSION_FLAGS = ("tick_unblock_preempts_equal", "resume_preempts_equal")
+
+
+@pytest.mark.parametrize("name", sorted(n for n, s in SCENARIOS.items()
+                                        if not set(VERSION_FLAGS) & set(s[3])))
+def test_golden_timeline_is_the_same_under_the_v10_4_profile(name):
+    # The '>=' rules of V9.0.0..V10.5.0 differ from V11 only when the tick or a
+    # resume readies a task of the running task's priority without time slicing
+    # (with slicing the tick switches anyway); no other scenario does that.
+    build, until, ticks, config = SCENARIOS[name]
+    SCENARIOS["_v10"] = (build, until, ticks,
+                         {**config, **{flag: True for flag in VERSION_FLAGS}})
+    try:
+        _, actual = run_scenario("_v10")
+    finally:
+        del SCENARIOS["_v10"]
+    assert actual == parse_timeline(build.__doc__)
