@@ -145,3 +145,28 @@ def test_the_can_watchdog_stops_the_motors_when_the_mbed_goes_silent(live):
     speeds = [abs(v) for k, v in state.items() if k.startswith("wheel") and k.endswith("radps")]
     assert speeds and max(speeds) < 0.05
     axebot("can", "fault", "plug", "node=mbed", "--run-dir", str(live.run_dir))
+
+
+def test_the_fig6_schedule_and_the_papers_claims_hold_on_the_firmware_trace(point):
+    """§5/§6 and Fig. 6 on the default firmware: kinematic first, then the wheels five
+    times, the GP2D02 read-out at once after its 70 ms block, the other sensors inside it."""
+    claims = point["claims"]
+    assert claims["max_motor_iterations_per_kinematic"] == 5
+    assert claims["sensor_jobs_during_distance_block"] >= 0.9 * claims["sensor_jobs"]
+    _, events = read_trace(point["_dir"] / "psoc_trace.msgpack")
+    states = [e for e in events if e.kind in ("release", "task_state", "job_end")]
+    checked = 0
+    for k, ev in enumerate(states):
+        if ev.kind == "release" and ev.name == "kinematic":
+            # until the kinematic job ends, no lower-priority task gets the CPU
+            for later in states[k + 1:]:
+                if later.kind == "job_end" and later.name == "kinematic":
+                    break
+                if later.kind == "task_state" and later.arg == "running":
+                    assert later.name in ("kinematic", "distance"), later
+            checked += 1
+        if ev.kind == "release" and ev.name == "distance":
+            start = next(e for e in states[k + 1:] if e.kind == "task_state" and e.name == "distance"
+                         and e.arg == "running")
+            assert start.t_ns - ev.t_ns <= 1 * MS           # at once: within one tick
+    assert checked >= 390

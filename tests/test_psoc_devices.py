@@ -68,15 +68,18 @@ def test_gp2d02_needs_vin_high_for_1_6_ms_between_readings():
     assert dev.cycles == 1
 
 
-def test_vtaskdelay_70_at_1_khz_can_clock_the_gp2d02_too_early():
-    """The n-1..n rule (reference rtos §1.3): vTaskDelay(70) may end after 69.x ms."""
+@pytest.mark.parametrize("delay_ticks, breaks", [(70, True), (71, False)])
+def test_vtaskdelay_70_at_1_khz_can_clock_the_gp2d02_too_early(delay_ticks, breaks):
+    """The n-1..n rule (reference rtos §1.3): vTaskDelay(70) ends 69.x ms after a Vin low
+    that came late in its tick. At priority 1 the other tasks delay the start so it does;
+    71 ticks is safe wherever the start falls."""
     sc = copy.deepcopy(scenarios.load("point"))
-    sc["psoc"]["tasks"]["distance"]["delay_ticks"] = 70
+    sc["psoc"]["tasks"]["distance"].update(delay_ticks=delay_ticks, priority=1)
     node = PsocNode(sc, None)
-    node.kernel.run_until(1_000 * MS)
+    node.kernel.run_until(3_000 * MS)
     node.close()
-    assert node.gp2d02.violations.get("clocked_before_ready", 0) > 0
-    assert node.firmware.state.range_invalid > 0
+    assert (node.gp2d02.violations.get("clocked_before_ready", 0) > 0) is breaks
+    assert (node.firmware.state.range_invalid > 0) is breaks
 
 
 def test_default_firmware_meets_the_gp2d02_protocol():
