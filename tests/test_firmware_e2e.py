@@ -170,3 +170,23 @@ def test_the_fig6_schedule_and_the_papers_claims_hold_on_the_firmware_trace(poin
                          and e.arg == "running")
             assert start.t_ns - ev.t_ns <= 1 * MS           # at once: within one tick
     assert checked >= 390
+
+
+def test_the_uart_is_a_pseudo_terminal_in_paced_runs_and_a_log_always(live):
+    import os
+    import select
+
+    path = live.info()["uart_pty"]
+    assert path and path.startswith("/dev/pts/")
+    fd = os.open(path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+    data = b""
+    try:
+        deadline = time.monotonic() + 10
+        while b"\r\n$AXB," not in data and time.monotonic() < deadline:
+            if select.select([fd], [], [], 0.5)[0]:
+                data += os.read(fd, 4096)
+    finally:
+        os.close(fd)
+    line = data.split(b"\r\n$AXB,", 1)[1].split(b"\r\n", 1)[0]
+    assert len(line.split(b",")) == 16 and b"*" in line
+    assert (live.run_dir / "uart.log").stat().st_size > 0
