@@ -22,6 +22,7 @@ import zenoh
 from network import keys, runs, zenoh_config
 from network.can.recorder import BusRecorder
 from network.can.socketcand import SocketcandServer
+from network.can.vcan_bridge import VcanBridge
 from network.conductor import ROLES, Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
 from network.media import Media
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
@@ -100,6 +101,7 @@ class Hub:
         # the launcher chose the port and wrote it into run.json, so tools find it there
         self.socketcand = SocketcandServer(host="127.0.0.1", port=args.socketcand_port, channel="can0")
         self.socketcand.start()
+        self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
         self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
         self.transport = ZenohTransport(session, self.prefix, ROLES)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
@@ -113,10 +115,14 @@ class Hub:
     def _on_can_frame(self, msg: Any, sender: str) -> None:
         self.recorder.record(msg)
         self.socketcand.broadcast(msg)
+        if self.vcan is not None and sender != "tools":
+            self.vcan.mirror(msg)
 
     def _admit_external(self, t_ns: int) -> None:
         """Tool frames and fault requests enter at a window start, never mid-window."""
         self.media.submit_tool_frames(t_ns, self.socketcand.drain_tool_frames())
+        if self.vcan is not None:
+            self.media.submit_tool_frames(t_ns, self.vcan.drain())
         while True:
             try:
                 query = self._faults.get_nowait()
@@ -161,6 +167,8 @@ class Hub:
     def close(self) -> None:
         self.socketcand.close()
         self.recorder.close()
+        if self.vcan is not None:
+            self.vcan.close()
 
 
 def parse_speed(text: str) -> float | None:
@@ -177,6 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", type=parse_speed, default=1.0)
     parser.add_argument("--duration", type=float, default=None, help="virtual seconds; 0 or absent: until stopped")
     parser.add_argument("--socketcand-port", type=int, default=0, help="loopback port for CAN tools (0: any)")
+    parser.add_argument("--vcan", default=None, help="also mirror the bus onto this SocketCAN interface")
     args = parser.parse_args(argv)
     stopping = stop_event()
     session = open_session("hub", args.run_dir, zenoh_config.router_config(args.router))

@@ -50,6 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<run-id>")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's [run] seed")
     p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
+    p.add_argument("--vcan", metavar="IFACE", default=None,
+                   help="optional: mirror the bus onto a kernel SocketCAN interface (e.g. vcan0) in real-time runs")
     p.set_defaults(func=run)
     register_prepare(subparsers)
 
@@ -62,9 +64,15 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
     if duration is None and speed is None:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
+    if args.vcan is not None:
+        from network.can.vcan_bridge import socketcan_available
+        if not socketcan_available(args.vcan):
+            raise UserError(f"--vcan {args.vcan}: this kernel has no SocketCAN interface {args.vcan} "
+                            "(create it with 'ip link add dev vcan0 type vcan'); the CAN tools attach with "
+                            "'-i axebot' without it")
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
-    network = Network(run_dir, run_id, scenario, speed, duration)
+    network = Network(run_dir, run_id, scenario, speed, duration, vcan=args.vcan)
     return network.run(json_summary=args.json)
 
 
@@ -128,8 +136,9 @@ def free_loopback_port() -> int:
 
 class Network:
     def __init__(self, run_dir: Path, run_id: str, scenario: dict[str, Any],
-                 speed: float | None, duration: float | None) -> None:
+                 speed: float | None, duration: float | None, vcan: str | None = None) -> None:
         self.run_dir = run_dir
+        self.vcan = vcan
         self.run_id = run_id
         self.scenario = scenario
         self.speed = speed
@@ -150,6 +159,8 @@ class Network:
                     "--socketcand-port", str(self.socketcand["port"])]
             if self.duration is not None:
                 cmd += ["--duration", repr(float(self.duration))]
+            if self.vcan is not None:
+                cmd += ["--vcan", self.vcan]
         return cmd
 
     def _spawn(self, role: str) -> None:

@@ -160,3 +160,22 @@ def test_point_json_summary_reports_converged_pose(tmp_path):
     dpos, dtheta = _pose_error(summary["ground_truth"], (2, 3, 4))
     assert dpos < 0.02 and dtheta < 0.02
     assert summary["odometry"] is not None
+
+
+def test_the_socketcan_backend_is_optional_and_refused_clearly_where_absent(tmp_path):
+    from network.can.vcan_bridge import socketcan_available
+
+    if socketcan_available("vcan0"):
+        run = LiveRun(tmp_path / "run", "--scenario", "idle", "--vcan", "vcan0")
+        try:
+            run.wait_running()
+            import can
+            with can.Bus(interface="socketcan", channel="vcan0") as bus:
+                assert bus.recv(2.0) is not None        # the emulated bus, mirrored by the hub
+        finally:
+            run.close()
+        return
+    out = axebot("up", "--vcan", "vcan0", "--duration", "1", "--run-dir", str(tmp_path / "run"))
+    assert out.returncode == 2
+    assert "no SocketCAN interface vcan0" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "run").exists()
