@@ -257,14 +257,20 @@ def test_fault_payload_and_zenoh_query_round_trip(tmp_path):
     assert decode_answer(msgpack.packb({"ok": False})) == {"ok": False}
 
 
-def test_zenoh_client_config_is_loopback_only():
-    from network.can.cli import zenoh_client_config
-    conf = zenoh_client_config("tcp/127.0.0.1:7447")
+def test_zenoh_configs_are_loopback_only_without_scouting():
+    from network.zenoh_config import client_config, router_config
+    conf = client_config("tcp/127.0.0.1:7447")
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
     assert json.loads(conf.get_json("listen/endpoints")) == []
     assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
-    with pytest.raises(UserError):
-        zenoh_client_config("tcp/0.0.0.0:7447")
+    router = router_config("tcp/127.0.0.1:7447")
+    assert json.loads(router.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(router.get_json("scouting/multicast/enabled")) is False
+    for bad in ("tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/localhost:7447", "udp/127.0.0.1:7447"):
+        with pytest.raises(UserError):
+            client_config(bad)
+        with pytest.raises(UserError):
+            router_config(bad)
 
 
 @pytest.mark.skipif(not socketcan_available(), reason="kernel has no SocketCAN (socket(AF_CAN, SOCK_RAW, CAN_RAW) failed)")

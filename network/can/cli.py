@@ -20,8 +20,6 @@ from network.can.frame import IFS_BITS, encode, worst_case_bits
 from network.can.medium import BITRATES
 from network.errors import ConfigError, UserError
 
-FAULT_KEY = "hub/can/fault"
-QUERY_TIMEOUT_S = 5.0
 _CANSEND = re.compile(r"^([0-9A-Fa-f]{1,8})#(R[0-8]?|[0-9A-Fa-f.]*)$")
 
 
@@ -118,20 +116,6 @@ def fault_request_payload(args: argparse.Namespace) -> dict[str, Any]:
     return {"kind": args.kind, **params}
 
 
-def zenoh_client_config(router: str):
-    """A client session that talks only to the run's router on loopback."""
-    import zenoh
-
-    if not re.match(r"^tcp/127\.\d+\.\d+\.\d+:\d+$", router):
-        raise UserError(f"router endpoint {router!r}: expected tcp/127.0.0.1:<port> (loopback only)")
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([router]))
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    return conf
-
-
 def decode_answer(raw: bytes) -> Any:
     """The hub's reply: JSON text, or msgpack."""
     import msgpack
@@ -144,21 +128,16 @@ def decode_answer(raw: bytes) -> Any:
 
 def run_fault(args: argparse.Namespace) -> int:
     import msgpack
-    import zenoh
 
+    from network import keys
+    from network.run_client import QUERY_TIMEOUT_S, connect
     from network.runs import find_live_run
 
     payload = fault_request_payload(args)
     info = find_live_run(args.run_dir)
-    try:
-        session = zenoh.open(zenoh_client_config(info.router))
-    except zenoh.ZError as err:
-        raise UserError(f"run {info.run_id}: cannot reach the hub at {info.router} ({err})") from None
-    try:
-        replies = list(session.get(f"{info.key_prefix}/{FAULT_KEY}", payload=msgpack.packb(payload),
+    with connect(info) as session:
+        replies = list(session.get(keys.can_fault(info.key_prefix), payload=msgpack.packb(payload),
                                    timeout=QUERY_TIMEOUT_S))
-    finally:
-        session.close()
     for reply in replies:
         if reply.ok is None:
             raise UserError(f"hub refused the fault: {reply.err.payload.to_bytes().decode(errors='replace')}")
@@ -167,4 +146,4 @@ def run_fault(args: argparse.Namespace) -> int:
             raise UserError(f"hub refused the fault: {answer['error']}")
         print(json.dumps(answer, default=str))
         return 0
-    raise UserError(f"run {info.run_id}: the hub did not answer {FAULT_KEY} within {QUERY_TIMEOUT_S:.0f} s")
+    raise UserError(f"run {info.run_id}: the hub did not answer the fault request within {QUERY_TIMEOUT_S:.0f} s")

@@ -13,13 +13,12 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
-import zenoh
 
-from network import keys, runs, zenoh_config
+from network import keys, runs
 from network.errors import UserError
+from network.run_client import QUERY_TIMEOUT_S, alive_roles, ask, connect
 from nodes.netpc.goals import validate_goal
 
-QUERY_TIMEOUT_S = 5.0
 ROLES = ("hub", "plant", "psoc", "mbed", "netpc")
 
 
@@ -49,8 +48,8 @@ def run_goal(args: argparse.Namespace) -> int:
                          parse_number(args.theta, "theta", "rad"))
     info = runs.find_live_run(args.run_dir)
     request = {"cmd": "goal", "x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
-    with zenoh.open(zenoh_config.client_config(info.router)) as session:
-        replies = _get(session, keys.external_input(info.key_prefix, "netpc"), msgpack.packb(request))
+    with connect(info) as session:
+        replies = ask(session, keys.external_input(info.key_prefix, "netpc"), msgpack.packb(request))
     if not replies:
         raise UserError(f"run {info.run_id}: the NetPC node did not answer within {QUERY_TIMEOUT_S:.0f} s")
     answer = next(iter(replies.values()))
@@ -61,20 +60,10 @@ def run_goal(args: argparse.Namespace) -> int:
     return 0
 
 
-def _get(session: zenoh.Session, selector: str, payload: bytes | None = None) -> dict[str, Any]:
-    answers = {}
-    for reply in session.get(selector, payload=payload, timeout=QUERY_TIMEOUT_S):
-        if reply.ok is not None:
-            answers[str(reply.ok.key_expr)] = json.loads(reply.ok.payload.to_bytes())
-    return answers
-
-
 def collect_status(info: runs.RunInfo) -> dict[str, Any]:
-    with zenoh.open(zenoh_config.client_config(info.router)) as session:
-        alive = {str(r.ok.key_expr).rsplit("/", 1)[-1]
-                 for r in session.liveliness().get(keys.alive(info.key_prefix, "*"), timeout=QUERY_TIMEOUT_S)
-                 if r.ok is not None}
-        reports = {key.split("/")[-2]: value for key, value in _get(session, keys.status(info.key_prefix)).items()}
+    with connect(info) as session:
+        alive = alive_roles(session, keys.alive(info.key_prefix, "*"))
+        reports = {key.split("/")[-2]: value for key, value in ask(session, keys.status(info.key_prefix)).items()}
     return assemble_status(info, alive, reports)
 
 
@@ -130,6 +119,14 @@ def format_status(status: dict[str, Any]) -> str:
         load = can.get("bus_load") or {}
         lines.append(f"  CAN bus       load {load.get('last_second', 0) * 100:.1f} % (last second), "
                      f"{can.get('frames', '?')} frames, {can.get('errors', 0)} errors")
+        for can_id, entry in sorted((can.get("per_id") or {}).items()):
+            period = entry.get("mean_period_ms")
+            lines.append(f"    {can_id:<11} {entry['count']:>7} frames"
+                         f"{'' if period is None else f', every {period:.1f} ms'}"
+                         f", worst response {entry.get('max_response_us', 0):.0f} us")
+        for node, entry in sorted((can.get("nodes") or {}).items()):
+            if node != "tools":
+                lines.append(f"    {node:<11} {entry['state']}, TEC {entry['tec']}, REC {entry['rec']}")
     hub = status["nodes"].get("hub", {})
     if "real_time_factor" in hub:
         lines.append(f"  pacing        speed {hub.get('speed')}, real-time factor {hub['real_time_factor']}, "

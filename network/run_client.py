@@ -1,0 +1,41 @@
+"""A user's command talking to a live run: one Zenoh client, one way to ask.
+
+``axebot goal``, ``axebot status`` and ``axebot can fault`` connect only to the run's
+hub endpoint (``network.zenoh_config.client_config``) and turn every way that can
+fail — the hub gone, nobody answering — into one line for the user.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import zenoh
+
+from network import zenoh_config
+from network.errors import UserError
+from network.runs import RunInfo
+
+QUERY_TIMEOUT_S = 5.0
+
+
+def connect(info: RunInfo) -> zenoh.Session:
+    try:
+        return zenoh.open(zenoh_config.client_config(info.router))
+    except zenoh.ZError as err:
+        raise UserError(f"run {info.run_id}: cannot reach its hub at {info.router} ({err}); "
+                        "is the run still up?") from None
+
+
+def ask(session: zenoh.Session, selector: str, payload: bytes | None = None) -> dict[str, Any]:
+    """Every JSON answer to a query, by the key it was given on."""
+    answers = {}
+    for reply in session.get(selector, payload=payload, timeout=QUERY_TIMEOUT_S):
+        if reply.ok is not None:
+            answers[str(reply.ok.key_expr)] = json.loads(reply.ok.payload.to_bytes())
+    return answers
+
+
+def alive_roles(session: zenoh.Session, selector: str) -> set[str]:
+    return {str(r.ok.key_expr).rsplit("/", 1)[-1]
+            for r in session.liveliness().get(selector, timeout=QUERY_TIMEOUT_S) if r.ok is not None}
