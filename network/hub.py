@@ -156,9 +156,9 @@ class Hub:
         self.transport.wait_attached(ATTACH_TIMEOUT_S, self.stopping)
         self.log.info("all nodes attached; conducting (quantum %d ns)", self.conductor.config.quantum_ns)
         reason = self.conductor.run(should_stop=self.stopping.is_set)
-        if reason == "duration":
-            self.conductor.stop_participants()
-        stats = self.status()
+        # the nodes close their files at the same window boundary, whatever ended the run
+        self.conductor.stop_participants()
+        stats = {**self.status(), "ended_by": reason}
         (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         self.log.info("%s at t=%.3f s (real-time factor %.2f)", reason, stats["t_virtual_s"],
                       stats["real_time_factor"])

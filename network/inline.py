@@ -27,7 +27,8 @@ def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
             MbedGateway(scenario, run_dir), NetpcAgent(scenario, run_dir)]
 
 
-SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report")
+SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report",
+                     "replay_of")
 
 
 def check_scenario(scenario: dict[str, Any]) -> None:

@@ -35,7 +35,8 @@ ROLE_MODULES = {
     "netpc": "nodes.netpc",
 }
 READY_TIMEOUT_S = 60.0
-STOP_GRACE_S = 3.0
+STOP_GRACE_S = 2.5
+ORDERLY_STOP_S = 2.0
 LOG_TAIL_LINES = 15
 
 
@@ -54,6 +55,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="optional: mirror the bus onto a kernel SocketCAN interface (e.g. vcan0) in real-time runs")
     p.set_defaults(func=run)
     register_prepare(subparsers)
+    r = subparsers.add_parser("replay", help="run a finished run again, with its CLI inputs at their virtual times",
+                              description="Re-run RUN: same scenario and seed, every input it logged "
+                                          "(inputs.jsonl) applied at the same virtual instant, to the same end. "
+                                          "The new run's files are byte-identical to the old one's.")
+    r.add_argument("run", type=Path, metavar="RUN", help="the run directory to replay")
+    r.add_argument("--speed", default="max", help="default: max")
+    r.add_argument("--run-dir", type=Path, default=None, help="default: runs/<new run-id>")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=run_replay)
+
+
+def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
+    """The scenario of ``run_dir`` with its logged inputs as mission steps, and its end time."""
+    try:
+        scenario = json.loads((run_dir / "scenario.json").read_text())
+        stats = json.loads((run_dir / "hub_stats.json").read_text())
+    except FileNotFoundError as err:
+        raise UserError(f"{run_dir}: not a finished run ({Path(err.filename).name} missing)") from None
+    inputs = run_dir / "inputs.jsonl"
+    steps = [json.loads(line) for line in inputs.read_text().splitlines()] if inputs.exists() else []
+    scenario["mission"] = list(scenario.get("mission", [])) + [
+        {"at_s": step["t_ns"] / 1e9, "goal": list(step["goal"])} for step in steps]
+    scenario["replay_of"] = str(run_dir)
+    return scenario, float(stats["t_virtual_s"])
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    speed = _speed(args.speed)
+    scenario, duration = replay_scenario(args.run)
+    from network.inline import check_scenario
+    check_scenario(scenario)
+    run_id = runs.new_run_id()
+    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    return Network(run_dir, run_id, scenario, speed, duration).run(json_summary=args.json)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,7 +208,18 @@ class Network:
         return [role for role, proc in self.procs.items() if proc.poll() is not None]
 
     def stop_all(self) -> None:
-        """SIGTERM to each process we started, by pid; SIGKILL whatever is left after the grace time."""
+        """Stop every process we started, by pid, within STOP_GRACE_S + ORDERLY_STOP_S.
+
+        First the hub alone: it ends the run at a window boundary and tells each node to
+        close its files, so every file of the run ends at the same virtual instant. Then
+        SIGTERM to whatever is left, then SIGKILL.
+        """
+        hub = self.procs.get("hub")
+        if hub is not None and hub.poll() is None:
+            hub.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + ORDERLY_STOP_S
+            while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
+                time.sleep(0.02)
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)

@@ -179,3 +179,22 @@ def test_the_socketcan_backend_is_optional_and_refused_clearly_where_absent(tmp_
     assert out.returncode == 2
     assert "no SocketCAN interface vcan0" in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_a_run_driven_from_the_cli_replays_byte_identically(tmp_path):
+    run = LiveRun(tmp_path / "orig", "--scenario", "idle", "--speed", "5")
+    try:
+        run.wait_running()
+        assert axebot("goal", "1", "-1", "2", "--run-dir", str(run.run_dir)).returncode == 0
+        time.sleep(1.0)
+        assert axebot("goal", "0.5", "0.5", "0", "--run-dir", str(run.run_dir)).returncode == 0
+        time.sleep(1.0)
+        code, _, _ = run.interrupt()
+        assert code == 128 + signal.SIGINT
+    finally:
+        run.close()
+    out = axebot("replay", str(tmp_path / "orig"), "--run-dir", str(tmp_path / "again"))
+    assert out.returncode == 0, out.stderr
+    assert len((tmp_path / "orig" / "inputs.jsonl").read_text().splitlines()) == 2
+    for name in RUN_FILES:
+        assert (tmp_path / "orig" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
