@@ -13,6 +13,7 @@ import queue
 import sys
 import threading
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from network.can.socketcand import SocketcandServer
 from network.can.vcan_bridge import VcanBridge
 from network.conductor import ROLES, Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
 from network.media import Media
+from network.node_process import answer_status
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
 from network.window import Done, Grant, decode_done, encode_grant
 
@@ -97,19 +99,30 @@ class Hub:
         self.log = setup_logging("hub")
         scenario = read_scenario(self.run_dir)
         settings = run_settings(scenario)
-        self.recorder = BusRecorder(self.run_dir / "can.log")
-        # the launcher chose the port and wrote it into run.json, so tools find it there
-        self.socketcand = SocketcandServer(host="127.0.0.1", port=args.socketcand_port, channel="can0")
-        self.socketcand.start()
-        self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
         self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
+        # what the hub opens is closed in reverse order, also when a later step fails
+        self._resources = ExitStack()
+        try:
+            self.recorder = BusRecorder(self.run_dir / "can.log")
+            self._resources.callback(self.recorder.close)
+            # the launcher chose the port and wrote it into run.json, so tools find it there
+            self.socketcand = SocketcandServer(host="127.0.0.1", port=args.socketcand_port, channel="can0")
+            self.socketcand.start()
+            self._resources.callback(self.socketcand.close)
+            self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
+            if self.vcan is not None:
+                self._resources.callback(self.vcan.close)
+        except BaseException:
+            self._resources.close()
+            raise
         self.transport = ZenohTransport(session, self.prefix, ROLES)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         self.conductor = Conductor(self.transport, self.media,
                                    ConductorConfig(settings["quantum_ns"], end_ns), Pacer(args.speed))
         self.conductor.before_window.append(self._admit_external)
         self._faults: queue.Queue[zenoh.Query] = queue.Queue()
-        session.declare_queryable(keys.status(self.prefix, "hub"), self._reply_status)
+        self._status_queries: queue.Queue[zenoh.Query] = queue.Queue()
+        session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
 
     def _on_can_frame(self, msg: Any, sender: str) -> None:
@@ -119,7 +132,9 @@ class Hub:
             self.vcan.mirror(msg)
 
     def _admit_external(self, t_ns: int) -> None:
-        """Tool frames and fault requests enter at a window start, never mid-window."""
+        """Tool frames, fault requests and status queries are handled at a window start,
+        never mid-window and never on Zenoh's thread: one consistent snapshot each."""
+        answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
         self.media.submit_tool_frames(t_ns, self.socketcand.drain_tool_frames())
         if self.vcan is not None:
             self.media.submit_tool_frames(t_ns, self.vcan.drain())
@@ -148,10 +163,6 @@ class Hub:
                 "socketcand": {"host": "127.0.0.1", "port": self.socketcand.port, "channel": "can0"},
                 **self.media.stats()}
 
-    def _reply_status(self, query: zenoh.Query) -> None:
-        # reply on our own key: the query's key may be a wildcard over every role
-        query.reply(keys.status(self.prefix, "hub"), json.dumps(self.status()))
-
     def run(self) -> int:
         self.transport.wait_attached(ATTACH_TIMEOUT_S, self.stopping)
         self.log.info("all nodes attached; conducting (quantum %d ns)", self.conductor.config.quantum_ns)
@@ -165,10 +176,7 @@ class Hub:
         return 0
 
     def close(self) -> None:
-        self.socketcand.close()
-        self.recorder.close()
-        if self.vcan is not None:
-            self.vcan.close()
+        self._resources.close()
 
 
 def parse_speed(text: str) -> float | None:
@@ -189,19 +197,21 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     stopping = stop_event()
     session = open_session("hub", args.run_dir, zenoh_config.router_config(args.router))
-    hub = None
+    token = hub = None
     try:
         token = session.liveliness().declare_token(keys.alive(args.key_prefix, "hub"))  # kept: dropping undeclares
         hub = Hub(args, session, stopping)
         return hub.run()
-    except ParticipantFailed as err:
-        setup_logging("hub").error("%s", err)
-        (args.run_dir / "failure.json").write_text(json.dumps({"role": err.role, "reason": err.reason}) + "\n")
+    except Exception as err:
+        role, reason = (err.role, err.reason) if isinstance(err, ParticipantFailed) else ("hub", f"{err}")
+        setup_logging("hub").error("%s: %s", role, reason)
+        (args.run_dir / "failure.json").write_text(json.dumps({"role": role, "reason": reason}) + "\n")
         return 3
     finally:
         if hub is not None:
             hub.close()
-        token.undeclare()
+        if token is not None:
+            token.undeclare()
         session.close()
         _mark_prepared_run_ended(args.run_dir)
 

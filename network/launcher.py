@@ -261,11 +261,19 @@ class Network:
         say = (lambda *a: print(*a, file=sys.stderr)) if json_summary else print
         self._spawn("hub")
         if not self._wait_listening():
+            if self._signal is not None:
+                return self._stopped(say)
             return self._fail("hub", "did not open its Zenoh router", say)
-        with _Watcher(self.router, self.prefix) as watcher:
+        try:
+            watcher = _Watcher(self.router, self.prefix)
+        except zenoh.ZError as err:
+            return self._fail("hub", f"cannot be reached at {self.router} ({err})", say)
+        with watcher:
             for role in ("plant", "psoc", "mbed", "netpc"):
                 self._spawn(role)
             failed = self._wait_ready(watcher)
+            if self._signal is not None:
+                return self._stopped(say)
             if failed:
                 return self._fail(failed, "did not become ready", say)
             pty_file = self.run_dir / "uart_pty"
@@ -291,7 +299,7 @@ class Network:
         """Until the hub's router accepts TCP on its loopback port (or the hub died)."""
         port = int(self.router.rsplit(":", 1)[1])
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while time.monotonic() < deadline and self.procs["hub"].poll() is None:
+        while time.monotonic() < deadline and self.procs["hub"].poll() is None and self._signal is None:
             try:
                 with socket.create_connection(("127.0.0.1", port), timeout=0.2):
                     return True
@@ -317,10 +325,7 @@ class Network:
     def _supervise(self, watcher: "_Watcher", say: Any, json_summary: bool) -> int:
         while True:
             if self._signal is not None:
-                self.stop_all()
-                runs.update_run(self.run_dir, state="stopped")
-                say(f"axebot: stopped by {signal.Signals(self._signal).name}; all processes ended")
-                return 128 + self._signal
+                return self._stopped(say)
             hub = self.procs["hub"]
             if hub.poll() == 0:
                 return self._finish(say, json_summary)
@@ -331,6 +336,12 @@ class Network:
             if dead and not self._hub_finishes():
                 return self._fail(dead[0], "left the run before it ended", say)
             self._wake.wait(0.1)
+
+    def _stopped(self, say: Any) -> int:
+        self.stop_all()
+        runs.update_run(self.run_dir, state="stopped")
+        say(f"axebot: stopped by {signal.Signals(self._signal).name}; all processes ended")
+        return 128 + self._signal
 
     def _hub_finishes(self) -> bool:
         """A node ends cleanly only when the hub ends the run; give the hub time to follow."""
@@ -358,8 +369,11 @@ class Network:
     def _fail(self, role: str, why: str, say: Any) -> int:
         failure = self.run_dir / "failure.json"
         if failure.exists() and role == "hub":
-            detail = json.loads(failure.read_text())
-            role, why = detail["role"], detail["reason"]
+            try:
+                detail = json.loads(failure.read_text())
+                role, why = detail["role"], detail["reason"]
+            except (ValueError, KeyError, TypeError):
+                pass                                # the hub's own exit code and log say enough
         self.stop_all()
         runs.update_run(self.run_dir, state="failed")
         print(f"axebot: {role} {why}; stopped the others. Last lines of {role}.log:", file=sys.stderr)
@@ -372,16 +386,13 @@ class _Watcher:
     """The launcher's own Zenoh client, watching the run's liveliness tokens."""
 
     def __init__(self, router: str, prefix: str) -> None:
-        self.router = router
-        self.prefix = prefix
         self.alive: set[str] = set()
         self.changed = threading.Event()
-        self.session: zenoh.Session | None = None
+        # a client session retries for connect/timeout_ms if the hub is not listening yet
+        self.session = zenoh.open(zenoh_config.client_config(router))
+        self.session.liveliness().declare_subscriber(keys.alive(prefix, "*"), self._on_token, history=True)
 
     def __enter__(self) -> "_Watcher":
-        # the hub needs a moment to listen; a client session retries for connect/timeout_ms
-        self.session = zenoh.open(zenoh_config.client_config(self.router))
-        self.session.liveliness().declare_subscriber(keys.alive(self.prefix, "*"), self._on_token, history=True)
         return self
 
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -390,5 +401,4 @@ class _Watcher:
         self.changed.set()
 
     def __exit__(self, *exc: Any) -> None:
-        if self.session is not None:
-            self.session.close()
+        self.session.close()

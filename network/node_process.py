@@ -3,6 +3,10 @@
 Start-up order matters: the grant subscriber, the status and input queryables
 exist before the liveliness token is declared, so a hub that sees the token can
 grant the first window at once.
+
+Zenoh delivers queries on its own thread; the participant is only ever touched by
+the main loop, which answers status queries and applies inputs between windows.
+A status answer is therefore one consistent snapshot at a window boundary.
 """
 
 from __future__ import annotations
@@ -10,7 +14,7 @@ from __future__ import annotations
 import json
 import queue
 import sys
-from typing import Any, Callable
+from typing import Callable
 
 import msgpack
 import zenoh
@@ -21,7 +25,7 @@ from network.participant import Participant
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
 from network.window import decode_grant, encode_done
 
-POLL_S = 0.2
+POLL_S = 0.05
 
 
 def main(role: str, description: str, factory: Callable[..., Participant],
@@ -34,16 +38,18 @@ def main(role: str, description: str, factory: Callable[..., Participant],
     host = ParticipantHost(participant)
     grants: queue.Queue[bytes] = queue.Queue()
     inputs: queue.Queue[zenoh.Query] = queue.Queue()
+    status_queries: queue.Queue[zenoh.Query] = queue.Queue()
     hub_gone = stopping  # the hub vanishing ends this node exactly like SIGTERM
     prefix = args.key_prefix
+    status_key = keys.status(prefix, role)
+    token = None
 
     session = open_session(role, args.run_dir, zenoh_config.client_config(args.router))
     try:
         session.declare_subscriber(keys.grant(prefix, role), lambda s: grants.put(s.payload.to_bytes()))
         done_pub = session.declare_publisher(keys.done(prefix, role), express=True,
                                              congestion_control=zenoh.CongestionControl.BLOCK)
-        status_key = keys.status(prefix, role)
-        session.declare_queryable(status_key, lambda q: q.reply(status_key, json.dumps(participant.status())))
+        session.declare_queryable(status_key, status_queries.put)
         session.declare_queryable(keys.external_input(prefix, role), inputs.put)
         session.liveliness().declare_subscriber(
             keys.alive(prefix, "hub"),
@@ -52,11 +58,12 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         log.info("ready: %s", keys.alive(prefix, role))
         t_ns = 0
         while not stopping.is_set():
+            answer_status(status_queries, status_key, participant)
             try:
                 grant = decode_grant(grants.get(timeout=POLL_S))
             except queue.Empty:
                 continue
-            _apply_inputs(inputs, participant, grant.t_start_ns)
+            apply_inputs(inputs, participant, grant.t_start_ns)
             done = host.handle(grant)
             done_pub.put(encode_done(done))
             t_ns = grant.t_end_ns
@@ -65,13 +72,23 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         log.info("stopping at t=%d ns", t_ns)
     finally:
         host.close()
-        if "token" in locals():
+        if token is not None:
             token.undeclare()
         session.close()
     return 0
 
 
-def _apply_inputs(inputs: "queue.Queue[zenoh.Query]", participant: Participant, t_ns: int) -> None:
+def answer_status(queries: "queue.Queue[zenoh.Query]", key: str, participant: Participant) -> None:
+    while True:
+        try:
+            query = queries.get_nowait()
+        except queue.Empty:
+            return
+        query.reply(key, json.dumps(participant.status()))
+        query.drop()
+
+
+def apply_inputs(inputs: "queue.Queue[zenoh.Query]", participant: Participant, t_ns: int) -> None:
     """External inputs enter at the start of the window that follows their arrival."""
     while True:
         try:
@@ -80,9 +97,10 @@ def _apply_inputs(inputs: "queue.Queue[zenoh.Query]", participant: Participant, 
             return
         try:
             request = msgpack.unpackb(query.payload.to_bytes()) if query.payload else {}
-            answer = participant.external_input(request)
-            answer = {"ok": True, "t_virtual_ns": t_ns, **answer}
-        except (ValueError, TypeError) as err:
+            if not isinstance(request, dict):
+                raise ValueError("an input is a map of fields")
+            answer = {"ok": True, "t_virtual_ns": t_ns, **participant.external_input(request)}
+        except Exception as err:  # whatever a client sends, it gets an answer, never a dead node
             answer = {"ok": False, "error": str(err)}
         query.reply(query.key_expr, json.dumps(answer))
         query.drop()

@@ -57,14 +57,20 @@ def new_run_id() -> str:
     return time.strftime("%Y%m%dT%H%M%S", time.gmtime()) + f"-{os.getpid()}"
 
 
+REQUIRED_KEYS = ("run_id", "router", "key_prefix")
+
+
 def read_run(run_dir: str | Path) -> RunInfo:
     path = Path(run_dir) / RUN_FILE
     try:
-        return RunInfo(Path(run_dir), json.loads(path.read_text()))
-    except FileNotFoundError:
+        data = json.loads(path.read_text())
+    except (FileNotFoundError, NotADirectoryError):
         raise UserError(f"{run_dir}: not a run directory (no {RUN_FILE})") from None
-    except json.JSONDecodeError as err:
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"{path}: unreadable ({err})") from None
+    if not isinstance(data, dict) or not all(isinstance(data.get(k), str) for k in REQUIRED_KEYS):
+        raise UserError(f"{path}: not a run description (needs {', '.join(REQUIRED_KEYS)})")
+    return RunInfo(Path(run_dir), data)
 
 
 def write_run(run_dir: Path, data: dict[str, Any]) -> None:

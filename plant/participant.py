@@ -90,6 +90,7 @@ class PlantNode(Participant):
         x, y, theta = self.plant.pose()
         return {"t_virtual_s": self.plant.t_ns / 1e9,
                 "ground_truth": {"x_m": x, "y_m": y, "theta_rad": theta},
+                "ignored_signals": self.ignored_signals,
                 "state": self.plant.state_dict()}
 
     def close(self) -> None:

@@ -43,11 +43,9 @@ class WindowCanBus(can.BusABC):
         # virtual time does not pass while firmware waits, so never block: callers poll
         return (self._rx.popleft() if self._rx else None), False
 
-    def deliver(self, t_ns: int, payload: list) -> can.Message:
-        """The medium hands a frame to this node (called by the participant)."""
-        msg = from_wire(payload, t_ns, self.channel_info)
-        self._rx.append(msg)
-        return msg
+    def deliver(self, t_ns: int, payload: list) -> None:
+        """The medium hands a frame to this node; the node takes it with ``recv(timeout=0)``."""
+        self._rx.append(from_wire(payload, t_ns, self.channel_info))
 
     def take_outbox(self) -> list[Envelope]:
         out, self._tx = self._tx, []

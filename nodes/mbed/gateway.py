@@ -87,7 +87,8 @@ class MbedGateway(Participant):
             if env is None:
                 self._heartbeat()
             elif env.kind == CAN:
-                self._from_can(self.bus.deliver(t_ns, env.payload))
+                self.bus.deliver(t_ns, env.payload)
+                self._from_can(self.bus.recv(timeout=0))
             elif env.kind == ETH:
                 self._from_ethernet(env.payload[2])
         out, self._eth_out = self._eth_out, []

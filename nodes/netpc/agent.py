@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +71,6 @@ class NetpcAgent(Participant):
         self.telemetry = TelemetryLog(run_file(run_dir, "telemetry.csv"))
         self._inputs = open(run_file(run_dir, "inputs.jsonl"), "w")
         self._queued: list[tuple[float, float, float]] = []
-        self._lock = threading.Lock()
         self._seq = 0
         self.t_ns = 0
         self.rejected = 0
@@ -123,23 +121,18 @@ class NetpcAgent(Participant):
             log.warning("t=%d ns: dropped Ethernet message: %s", env.t_ns, err)
             return
         kind = msg["type"]
-        with self._lock:
-            self.latest[kind] = msg
-            self.last_seen_ns["psoc" if kind != "mbed_heartbeat" else "mbed"] = env.t_ns
+        self.latest[kind] = msg
+        self.last_seen_ns["psoc" if kind != "mbed_heartbeat" else "mbed"] = env.t_ns
         if kind == "odometry":
             self.telemetry.odometry(env.t_ns, msg)
         elif kind == "wheel_speeds":
             self.telemetry.wheels = tuple(msg["wheel_radps"])
         elif kind == "task_stats":
-            with self._lock:
-                self.task_stats[msg["task"]] = {k: msg[k] for k in ("releases", "max_response_us",
-                                                                     "deadline_misses", "lost_releases")}
+            self.task_stats[msg["task"]] = {k: msg[k] for k in ("releases", "max_response_us",
+                                                                 "deadline_misses", "lost_releases")}
 
     def status(self) -> dict[str, Any]:
-        with self._lock:
-            latest = dict(self.latest)
-            seen = dict(self.last_seen_ns)
-            stats = dict(self.task_stats)
+        latest, seen, stats = self.latest, self.last_seen_ns, self.task_stats
         odo = latest["odometry"]
         return {
             "t_virtual_s": self.t_ns / 1e9,

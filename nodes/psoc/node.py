@@ -32,7 +32,7 @@ from nodes.psoc.peripherals.wires import PlantInputs, Wires
 from nodes.psoc.trace_header import trace_header
 from nodes.psoc.uart_port import UartPort
 from nodes.rtos import Kernel
-from nodes.rtos.trace import write_trace
+from nodes.rtos.trace import TraceWriter
 
 TRACE_FILE = "psoc_trace.msgpack"
 UART_LOG = "uart.log"
@@ -80,6 +80,8 @@ class PsocNode(Participant):
                                  can=CanLink(self.can_controller, clock), gp2d02_vin=vin,
                                  gp2d02_vout=self.gp2d02.vout, i2c=i2c, adc=adc, uart=uart)
         self.firmware.main()
+        self.ignored_messages = 0
+        self.trace_file = TraceWriter(run_file(run_dir, TRACE_FILE), trace_header(cfg)) if run_dir else None
 
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
         for env in inbox:
@@ -87,11 +89,19 @@ class PsocNode(Participant):
                 self.kernel.schedule_hardware(env.t_ns, self._frame_arrives(env))
             elif env.kind == SIGNAL and env.payload[0] == "sensors":
                 self.kernel.schedule_hardware(env.t_ns, self._sensors_latch(env))
+            else:
+                self.ignored_messages += 1
         self.kernel.run_until(t_end_ns)
+        if self.trace_file is not None:
+            self.trace_file.write(self.kernel.trace)
+            self.kernel.trace.clear()         # the kernel appends to this same list
         return self.wires.take_outbox() + self.bus.take_outbox()
 
     def _frame_arrives(self, env: Envelope):
-        return lambda: self.can_controller.on_frame(self.bus.deliver(env.t_ns, env.payload))
+        def arrive() -> None:
+            self.bus.deliver(env.t_ns, env.payload)
+            self.can_controller.on_frame(self.bus.recv(timeout=0))   # the transceiver hands it over
+        return arrive
 
     def _sensors_latch(self, env: Envelope):
         return lambda: self.inputs.update(env.t_ns, env.payload[1])
@@ -100,10 +110,13 @@ class PsocNode(Participant):
         return {"t_virtual_s": self.kernel.now_ns / 1e9, **self.firmware.status(),
                 "can_rx_overruns": self.can_controller.rx_overruns,
                 "gp2d02_violations": dict(self.gp2d02.violations), "uart_pty": self.uart_port.pty_path,
+                "ignored_messages": self.ignored_messages,
                 "uart_bytes_dropped": self.uart_port.dropped}
 
     def close(self) -> None:
         self.bus.shutdown()
         self.uart_port.close()
-        if self.run_dir is not None:
-            write_trace(run_file(self.run_dir, TRACE_FILE), trace_header(self.cfg), self.kernel.trace)
+        if self.trace_file is not None:
+            self.trace_file.write(self.kernel.trace)
+            self.kernel.trace.clear()
+            self.trace_file.close()

@@ -40,7 +40,7 @@ Records are ordered by time, then by the order the kernel produced them.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Iterable, Iterator, NamedTuple
+from typing import Any, Iterable, NamedTuple
 
 import msgpack
 
@@ -54,18 +54,35 @@ class TraceEvent(NamedTuple):
     arg: Any = None
 
 
-def write_trace(path: str | Path, header: dict[str, Any], events: Iterable[TraceEvent]) -> None:
-    """Write ``header`` then the events as one msgpack stream.
+class TraceWriter:
+    """The trace file, written as the run goes: a header, then records in batches.
 
-    ``header`` describes the task set so a saved trace can be analysed alone:
-    ``{"kernel": {...config...}, "tasks": {name: {"priority", "period_ns",
-    "deadline_ns", "wcet_ns", ...}}}``.
+    A long run keeps no trace in memory and a stop at any window boundary leaves a
+    complete, readable file. ``header`` describes the task set so a saved trace can
+    be analysed alone: ``{"kernel": {...config...}, "tasks": {name: {"priority",
+    "period_ns", "deadline_ns", "wcet_ns", ...}}}``.
     """
-    packer = msgpack.Packer()
-    with open(path, "wb") as out:
-        out.write(packer.pack({"format": TRACE_FORMAT, **header}))
-        for ev in events:
-            out.write(packer.pack(tuple(ev)))
+
+    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+        self._packer = msgpack.Packer()
+        self._out = open(path, "wb")
+        self._out.write(self._packer.pack({"format": TRACE_FORMAT, **header}))
+
+    def write(self, events: Iterable[TraceEvent]) -> None:
+        pack = self._packer.pack
+        self._out.write(b"".join(pack(tuple(ev)) for ev in events))
+
+    def close(self) -> None:
+        self._out.close()
+
+
+def write_trace(path: str | Path, header: dict[str, Any], events: Iterable[TraceEvent]) -> None:
+    """Write a whole trace at once (see :class:`TraceWriter`)."""
+    writer = TraceWriter(path, header)
+    try:
+        writer.write(events)
+    finally:
+        writer.close()
 
 
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent]]:
@@ -75,7 +92,3 @@ def read_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent]]:
         if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
             raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
         return header, [TraceEvent(*rec) for rec in unpacker]
-
-
-def iter_kind(events: Iterable[TraceEvent], kind: str) -> Iterator[TraceEvent]:
-    return (ev for ev in events if ev.kind == kind)
