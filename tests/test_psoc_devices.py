@@ -5,7 +5,8 @@ import copy
 import pytest
 
 from network import scenario as scenarios
-from nodes.psoc.devices.gp2d02_interface import INVALID, Gp2d02Interface
+from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
+from nodes.psoc.drivers.gp2d02 import INVALID
 from nodes.psoc.node import PsocNode
 from nodes.psoc.peripherals.adc import SarAdc
 from nodes.psoc.peripherals.i2c import ACK, NACK, I2cMaster

@@ -77,6 +77,9 @@ class Peripherals:
     uart_baud: int
     uart_tx_buffer_bytes: int
     gp2d02_conversion_ns: int
+    gp2d02_min_phase_ns: int
+    gp2d02_reset_high_ns: int
+    cmps03_address: int
 
 
 @dataclass(frozen=True)
@@ -139,12 +142,15 @@ def _ticks(ms: float, kernel: KernelConfig) -> int:
     return max(1, round(ms * 1_000_000 / kernel.tick_period_ns))
 
 
-def gp2d02_ready_ns(scenario: dict[str, Any]) -> int:
-    """The GP2D02's conversion time is the sensor's, so it is read where the sensor is
-    described (the plant's parameters); the PSoC's pins only obey it."""
-    entry = section(scenario, "plant").get("gp2d02", {}).get("ready_time_ns", 70_000_000)
-    return int(require_number(value_of(entry, "plant.gp2d02.ready_time_ns"), "plant.gp2d02.ready_time_ns",
-                              minimum=1, integer=True))
+def sensor_interface(scenario: dict[str, Any], table: str, key: str, default: int) -> int:
+    """A timing or address of a device's interface, read where the device is described.
+
+    The GP2D02's conversion and clock limits and the CMPS03's I2C address belong to
+    the sensors, so they live once, in the plant's parameters; the PSoC's pins obey them.
+    """
+    entry = section(scenario, "plant").get(table, {}).get(key, default)
+    where = f"plant.{table}.{key}"
+    return int(require_number(value_of(entry, where), where, minimum=0, integer=True))
 
 
 def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
@@ -203,5 +209,8 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
             i2c_speed_hz=per.int("i2c_speed_hz", 100_000, minimum=1000, maximum=1_000_000),
             uart_baud=per.int("uart_baud", 115_200, minimum=300),
             uart_tx_buffer_bytes=per.int("uart_tx_buffer_bytes", 256, minimum=4),
-            gp2d02_conversion_ns=gp2d02_ready_ns(scenario)),
+            gp2d02_conversion_ns=sensor_interface(scenario, "gp2d02", "ready_time_ns", 70_000_000),
+            gp2d02_min_phase_ns=sensor_interface(scenario, "gp2d02", "clock_min_ns", 100_000),
+            gp2d02_reset_high_ns=sensor_interface(scenario, "gp2d02", "reset_gap_ns", 1_600_000),
+            cmps03_address=sensor_interface(scenario, "cmps03", "i2c_address", 0x60)),
     )

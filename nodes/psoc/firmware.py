@@ -18,17 +18,17 @@ table) is spent.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any
 
 from nodes.psoc.config import PsocConfig
 from nodes.psoc.control.odometry import Odometry
 from nodes.psoc.control.wheel_controller import WheelPI
+from nodes.psoc.drivers.accelerometer import AccelerometerDriver
 from nodes.psoc.drivers.can_link import CanLink
+from nodes.psoc.drivers.cmps03 import Cmps03Driver
 from nodes.psoc.drivers.encoders import EncoderDriver
+from nodes.psoc.drivers.gp2d02 import Gp2d02Driver
 from nodes.psoc.drivers.motors import MotorDriver
-from nodes.psoc.peripherals.adc import SarAdc
-from nodes.psoc.peripherals.gpio import OutputPin
-from nodes.psoc.peripherals.i2c import I2cMaster
 from nodes.psoc.peripherals.uart import Uart
 from nodes.psoc.tasks.distance import DistanceTask
 from nodes.psoc.tasks.kinematic import KinematicTask
@@ -44,13 +44,13 @@ DISTANCE_READOUT_DEADLINE_NS = 10_000_000   # §5: the pulse train must not exce
 
 class Firmware:
     def __init__(self, kernel: Kernel, config: PsocConfig, *, motors: MotorDriver, encoders: EncoderDriver,
-                 can: CanLink, gp2d02_vin: OutputPin, gp2d02_vout: Callable[[int], int], i2c: I2cMaster,
-                 adc: SarAdc, uart: Uart) -> None:
+                 can: CanLink, gp2d02: Gp2d02Driver, compass: Cmps03Driver, accelerometer: AccelerometerDriver,
+                 uart: Uart) -> None:
         self.kernel = kernel
         self.cfg = config
         self.motors, self.encoders, self.can = motors, encoders, can
-        self.gp2d02_vin, self.gp2d02_vout = gp2d02_vin, gp2d02_vout
-        self.i2c, self.adc, self.uart = i2c, adc, uart
+        self.gp2d02, self.compass, self.accelerometer = gp2d02, compass, accelerometer
+        self.uart = uart
         self.state = SharedState()
         self.odometry = Odometry(config.wheel_radius_m, config.wheel_base_m)
         self.wheel_pi = [WheelPI(config.wheel_kp, config.wheel_ki, config.battery_v) for _ in range(3)]

@@ -17,8 +17,11 @@ from network.participant import Participant, run_file
 from network.window import CAN, SIGNAL, Envelope
 from nodes.psoc.config import load_psoc_config
 from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
+from nodes.psoc.drivers.accelerometer import AccelerometerDriver
 from nodes.psoc.drivers.can_link import CanLink
+from nodes.psoc.drivers.cmps03 import Cmps03Driver
 from nodes.psoc.drivers.encoders import EncoderDriver
+from nodes.psoc.drivers.gp2d02 import Gp2d02Driver
 from nodes.psoc.drivers.motors import MotorDriver
 from nodes.psoc.firmware import Firmware
 from nodes.psoc.peripherals.adc import SarAdc
@@ -37,7 +40,6 @@ from nodes.rtos.trace import TraceWriter
 TRACE_FILE = "psoc_trace.msgpack"
 UART_LOG = "uart.log"
 UART_PTY_FILE = "uart_pty"
-CMPS03_ADDRESS = 0x60
 
 
 def paced_run(run_dir: Path | None) -> bool:
@@ -64,10 +66,12 @@ class PsocNode(Participant):
         pwms = [PwmBlock(i, self.wires, k.trace_pin, per.pwm_period_counts) for i in range(3)]
         decoders = [QuadDec(i, inputs, per.quaddec_bits) for i in range(3)]
         self.gp2d02 = Gp2d02Interface(clock, lambda: inputs.gp2d02_bytes,
-                                      lambda: self.wires.drive("gp2d02_start", "all"), per.gp2d02_conversion_ns)
+                                      lambda: self.wires.drive("gp2d02_start", "all"), per.gp2d02_conversion_ns,
+                                      per.gp2d02_min_phase_ns, per.gp2d02_reset_high_ns)
         vin = OutputPin("psoc.gp2d02_vin", k.trace_pin)
         vin.connect(self.gp2d02.on_vin)
-        i2c = I2cMaster({CMPS03_ADDRESS: lambda: inputs.compass_registers}, k.schedule_hardware, clock,
+        # the compass answers at the address its parameters give; the driver asks at the datasheet's
+        i2c = I2cMaster({per.cmps03_address: lambda: inputs.compass_registers}, k.schedule_hardware, clock,
                         lambda: k.pend_interrupt("isr_i2c"), per.i2c_speed_hz)
         adc = SarAdc(lambda ch: inputs.accelerometer_v[ch], clock, bits=per.adc_bits, vref_v=per.adc_vref_v,
                      conversion_ns=per.adc_conversion_ns)
@@ -75,10 +79,14 @@ class PsocNode(Participant):
         if run_dir and self.uart_port.pty_path:
             (run_dir / UART_PTY_FILE).write_text(self.uart_port.pty_path + "\n")
         uart = Uart(clock, self.uart_port.write, baud=per.uart_baud, tx_buffer_bytes=per.uart_tx_buffer_bytes)
+        acc = cfg.accelerometer
         self.firmware = Firmware(k, cfg, motors=MotorDriver(pwms, cfg.battery_v),
                                  encoders=EncoderDriver(decoders, cfg.encoder_counts_per_rev),
-                                 can=CanLink(self.can_controller, clock), gp2d02_vin=vin,
-                                 gp2d02_vout=self.gp2d02.vout, i2c=i2c, adc=adc, uart=uart)
+                                 can=CanLink(self.can_controller, clock),
+                                 gp2d02=Gp2d02Driver(vin, self.gp2d02.vout, cfg.distance.clock_half_ns),
+                                 compass=Cmps03Driver(i2c),
+                                 accelerometer=AccelerometerDriver(adc, acc.zero_g_v, acc.sensitivity_v_per_g),
+                                 uart=uart)
         self.firmware.main()
         self.ignored_messages = 0
         self.trace_file = TraceWriter(run_file(run_dir, TRACE_FILE), trace_header(cfg)) if run_dir else None

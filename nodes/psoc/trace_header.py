@@ -17,7 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 from nodes.psoc.config import PsocConfig
-from nodes.psoc.devices.gp2d02_interface import SENSORS
+from nodes.psoc.drivers.gp2d02 import SENSORS
 from nodes.rtos.taskset import Step, TaskSet, TaskSpec, trace_header as taskset_header
 
 # bits of a CMPS03 bearing read (S, addr+W, reg, Sr, addr+R, 2 data, P)

@@ -18,6 +18,7 @@ Breaking it (a clock before the result is ready, a phase shorter than 0.1 ms,
 Vin high for more than 1.6 ms mid-readout) resets the sensor: it stops driving
 Vout, the pull-up reads 1, and the byte the firmware assembles is 0xFF. The
 interface counts each violation by kind; 0xFF is what the firmware flags invalid.
+The limits come from the sensor's parameters (``plant.gp2d02`` in the scenario).
 """
 
 from __future__ import annotations
@@ -25,23 +26,23 @@ from __future__ import annotations
 from typing import Callable
 
 SENSORS = 8
-INVALID = 0xFF
-MIN_PHASE_NS = 100_000
-RESET_HIGH_NS = 1_600_000
 
 IDLE, CONVERTING, CLOCKING, RESET = "idle", "converting", "clocking", "reset"
 
 
 class Gp2d02Interface:
     def __init__(self, clock: Callable[[], int], latched: Callable[[], list[int]],
-                 start_measurement: Callable[[], None], conversion_ns: int = 70_000_000) -> None:
+                 start_measurement: Callable[[], None], conversion_ns: int = 70_000_000,
+                 min_phase_ns: int = 100_000, reset_high_ns: int = 1_600_000) -> None:
+        self.min_phase_ns = min_phase_ns
+        self.reset_high_ns = reset_high_ns
         self._clock = clock
         self._latched = latched
         self._start_measurement = start_measurement
         self.conversion_ns = conversion_ns
         self.state = IDLE
         self._vin = 1
-        self._t_edge_ns = -RESET_HIGH_NS      # Vin has been high since before t = 0
+        self._t_edge_ns = -reset_high_ns      # Vin has been high since before t = 0
         self._t_start_ns = 0
         self._falling_edges = 0
         self.violations: dict[str, int] = {}
@@ -60,15 +61,15 @@ class Gp2d02Interface:
 
     def _falling(self, now: int, high_ns: int) -> None:
         if self.state == CLOCKING:
-            if high_ns <= RESET_HIGH_NS:
-                if high_ns < MIN_PHASE_NS:
+            if high_ns <= self.reset_high_ns:
+                if high_ns < self.min_phase_ns:
                     self._violate("clock_high_too_short")
                 else:
                     self._falling_edges += 1
                 return
             self._violate("vin_high_too_long")      # the sensor reset; this edge starts anew
         if self.state in (IDLE, RESET):
-            if high_ns < RESET_HIGH_NS:
+            if high_ns < self.reset_high_ns:
                 if self.state == IDLE:
                     self._violate("vin_high_too_short")  # not reset yet: no measurement starts
                 return                                  # a resetting sensor ignores the line
@@ -87,7 +88,7 @@ class Gp2d02Interface:
         elif self.state == CLOCKING:
             if self._falling_edges >= SENSORS:
                 self.state = IDLE             # the eighth bit was read: back to idle
-            elif low_ns < MIN_PHASE_NS:
+            elif low_ns < self.min_phase_ns:
                 self._violate("clock_low_too_short")
 
     def _violate(self, kind: str) -> None:

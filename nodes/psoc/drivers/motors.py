@@ -14,9 +14,12 @@ class MotorDriver:
         """duty = |V| / V_bat (sign-magnitude drive of the Acroname bridge)."""
         pwm = self.pwms[wheel]
         duty = min(1.0, abs(volts) / self.v_bat)
+        pwm.write_brake(False)
         pwm.write_direction(volts >= 0)
         pwm.write_compare(round(duty * pwm.period_counts))
 
-    def stop(self) -> None:
-        for wheel in range(len(self.pwms)):
-            self.set_voltage(wheel, 0.0)
+    def brake(self) -> None:
+        """Both low-side switches on (the bridge's BRAKE input): the wheels stop short."""
+        for pwm in self.pwms:
+            pwm.write_compare(0)
+            pwm.write_brake(True)

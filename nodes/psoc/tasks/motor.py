@@ -2,7 +2,7 @@
 
 Encoder increments over the period give the wheel speeds and, through Eq. 2,
 the odometry; three discrete PI loops turn set-point errors into motor volts and
-PWM duty. After a watchdog stop the wheels get zero volts and the loops reset.
+PWM duty. After a watchdog stop the bridges brake and the loops reset.
 """
 
 from __future__ import annotations
@@ -23,15 +23,18 @@ class MotorTask:
             dphi = fw.encoders.read_increments()
             fw.odometry.update(dphi)
             speeds = tuple(d / period_s for d in dphi)
-            if st.mode == "watchdog_stop":
+            stopped = st.mode == "watchdog_stop"
+            if stopped:
                 for pi in fw.wheel_pi:
                     pi.reset()
-                volts = [0.0, 0.0, 0.0]
             else:
                 volts = [pi.update(sp, w) for pi, sp, w in zip(fw.wheel_pi, st.wheel_setpoints_radps, speeds)]
             yield compute(cfg.tasks["motor"].cost_ns)
-            for wheel, v in enumerate(volts):
-                fw.motors.set_voltage(wheel, v)
+            if stopped:
+                fw.motors.brake()
+            else:
+                for wheel, v in enumerate(volts):
+                    fw.motors.set_voltage(wheel, v)
             st.wheel_speeds_radps = speeds
             st.motor_iterations_since_kinematic += 1
             job.completed(fw.now())

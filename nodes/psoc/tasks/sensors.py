@@ -1,19 +1,15 @@
 """Compass and accelerometer acquisition (Table 2, priority 1 each).
 
-Compass: every ``period`` a register read of the CMPS03 over I2C (bearing word,
-registers 2–3, high byte first; 0–3599 for 0–359.9°); the task blocks on the I2C
-interrupt's semaphore while the transfer runs. Accelerometer: every ``period``
-two SAR conversions (X, Y channels of the DE-ACCM5G), zero-g offset and
-sensitivity removed. Both are delay_until loops: released by the tick.
+Compass: every ``period`` a register read of the CMPS03 over I2C; the task blocks on
+the I2C interrupt's semaphore while the transfer runs. Accelerometer: every
+``period`` two SAR conversions of the DE-ACCM5G. Both are delay_until loops,
+released by the tick.
 """
 
 from __future__ import annotations
 
-from nodes.psoc.peripherals.i2c import ACK
-from nodes.rtos import DelayUntilRef, compute, delay_until, take
-
-CMPS03_ADDRESS = 0x60          # 0xC0 write / 0xC1 read
-BEARING_REGISTER = 2
+from nodes.psoc.tasks.shared import periodic_jobs
+from nodes.rtos import compute, take
 
 
 class CompassTask:
@@ -21,22 +17,20 @@ class CompassTask:
         self.fw = fw
 
     def run(self, i2c_done):
-        fw, st, spec = self.fw, self.fw.state, self.fw.cfg.compass
-        job = st.jobs["compass"]
-        wake = DelayUntilRef(0)
-        while True:
-            yield delay_until(wake, spec.period_ticks)
-            job.released(fw.now())
-            fw.i2c.start_read(CMPS03_ADDRESS, BEARING_REGISTER, 2)
+        fw, spec = self.fw, self.fw.cfg.compass
+
+        def body():
+            st = fw.state
+            fw.compass.start_bearing_read()
             finished = yield take(i2c_done, spec.timeout_ticks)
             yield compute(spec.cost_ns)
-            if finished and fw.i2c.status == ACK:
-                word = (fw.i2c.data[0] << 8) | fw.i2c.data[1]
-                st.bearing_deg = word / 10.0
-                st.compass_reads += 1
-            else:
+            bearing = fw.compass.bearing_deg() if finished else None
+            if bearing is None:
                 st.compass_nacks += 1
-            job.completed(fw.now())
+            else:
+                st.bearing_deg = bearing
+                st.compass_reads += 1
+        return periodic_jobs(fw, "compass", spec.period_ticks, body)
 
 
 class AccelerometerTask:
@@ -44,21 +38,11 @@ class AccelerometerTask:
         self.fw = fw
 
     def run(self):
-        fw, st, spec = self.fw, self.fw.state, self.fw.cfg.accelerometer
-        job = st.jobs["accelerometer"]
-        adc = fw.adc
-        wake = DelayUntilRef(0)
-        while True:
-            yield delay_until(wake, spec.period_ticks)
-            job.released(fw.now())
-            axes = []
-            for channel in (0, 1):
-                adc.select(channel)
-                adc.start_convert()
-                yield compute(adc.conversion_ns)           # ADC_IsEndConversion(ADC_WAIT_FOR_RESULT)
-                volts = adc.counts_to_volts(adc.get_result16())
-                axes.append((volts - spec.zero_g_v) / spec.sensitivity_v_per_g)
+        fw, spec = self.fw, self.fw.cfg.accelerometer
+
+        def body():
+            axes = yield from fw.accelerometer.read()
             yield compute(spec.cost_ns)
-            st.accel_g = (axes[0], axes[1])
-            st.accel_reads += 1
-            job.completed(fw.now())
+            fw.state.accel_g = axes
+            fw.state.accel_reads += 1
+        return periodic_jobs(fw, "accelerometer", spec.period_ticks, body)

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from nodes.rtos import DelayUntilRef, delay_until
+
 Vec3 = tuple[float, float, float]
 
 
@@ -71,3 +73,14 @@ class SharedState:
     accel_reads: int = 0
     uart_lines: int = 0
     jobs: dict[str, JobClock] = field(default_factory=dict)
+
+
+def periodic_jobs(fw, name: str, period_ticks: int, job_body):
+    """``for (;;) { vTaskDelayUntil(&last, period); job(); }`` with each job timed."""
+    job = fw.state.jobs[name]
+    wake = DelayUntilRef(0)
+    while True:
+        yield delay_until(wake, period_ticks)
+        job.released(fw.now())
+        yield from job_body()
+        job.completed(fw.now())

@@ -11,7 +11,8 @@ and '*':
 
 from __future__ import annotations
 
-from nodes.rtos import DelayUntilRef, compute, delay_until
+from nodes.psoc.tasks.shared import periodic_jobs
+from nodes.rtos import compute
 
 
 def telemetry_line(t_ms: int, mode: str, pose, ranges, bearing_deg, accel_g) -> bytes:
@@ -31,12 +32,10 @@ class UartTask:
         self.fw = fw
 
     def run(self):
-        fw, st, spec = self.fw, self.fw.state, self.fw.cfg.uart
-        job = st.jobs["uart"]
-        wake = DelayUntilRef(0)
-        while True:
-            yield delay_until(wake, spec.period_ticks)
-            job.released(fw.now())
+        fw, spec = self.fw, self.fw.cfg.uart
+
+        def body():
+            st = fw.state
             line = telemetry_line(fw.now() // 1_000_000, st.mode, fw.odometry.pose, st.ranges_raw,
                                   st.bearing_deg, st.accel_g)
             yield compute(spec.cost_ns)
@@ -44,4 +43,4 @@ class UartTask:
             if busy_ns:
                 yield compute(busy_ns)                     # UART_PutString waits for buffer space
             st.uart_lines += 1
-            job.completed(fw.now())
+        return periodic_jobs(fw, "uart", spec.period_ticks, body)
