@@ -35,7 +35,7 @@ class Participant(ABC):
         """An input from outside the emulation (a CLI goal), applied at the next window start."""
         raise ValueError(f"{self.role} takes no external input")
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook: most participants write no files
         """Flush and close the files the participant writes into the run directory."""
 
 

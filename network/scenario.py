@@ -1,7 +1,8 @@
 """Scenario files: the robot, its firmware, the network and the experiment as data.
 
 A scenario is a TOML file under ``scenarios/`` (or any path). It may list other
-files in ``include = [...]`` (paths relative to itself); included tables are merged
+files in ``include = [...]`` (paths relative to itself, or names of the built-in
+files such as ``"point.toml"``); included tables are merged
 first, then the including file overrides them key by key. Each consumer validates
 its own section with :func:`check_keys`, so a misspelt key is reported where it is
 read, with the known keys beside it.
@@ -76,7 +77,10 @@ def _merge_includes(raw: dict[str, Any], base_dir: Path, seen: tuple[Path, ...])
         includes = [includes]
     merged: dict[str, Any] = {}
     for inc in includes:
-        merged = deep_merge(merged, _load_with_includes((base_dir / inc).resolve(), seen))
+        path = (base_dir / inc).resolve()
+        if not path.exists() and (SCENARIO_DIR / inc).exists():
+            path = (SCENARIO_DIR / inc).resolve()   # a user's file may include a built-in by name
+        merged = deep_merge(merged, _load_with_includes(path, seen))
     return deep_merge(merged, raw)
 
 

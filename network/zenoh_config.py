@@ -63,7 +63,3 @@ def _config(mode: str, listen: list[str], connect: list[str]) -> zenoh.Config:
     # gossip would only spread loopback locators, but nothing here needs it
     config.insert_json5("scouting/gossip/enabled", "false")
     return config
-
-
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    return zenoh.open(config)

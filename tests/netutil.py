@@ -9,7 +9,9 @@ import socket
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 BIN = Path(sys.executable).parent
 AXEBOT = str(BIN / "axebot")
@@ -93,3 +95,14 @@ class LiveRun:
         for pid in pids.values():
             if pid_alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+@contextmanager
+def running(run_dir: Path, *args: str) -> Iterator[LiveRun]:
+    """A live run for the duration of a ``with`` block (module fixtures share one)."""
+    run = LiveRun(run_dir, *args)
+    try:
+        run.wait_running()
+        yield run
+    finally:
+        run.close()

@@ -110,7 +110,7 @@ def test_bus_off_recovery_counts_11_bit_runs_between_frames():
         t += 1_000_000
         med.advance(t)
     med.inject("bit_error_rate", rate=0.0)
-    for k in range(200):                              # back-to-back traffic, no idle gap of 11 bits
+    for _ in range(200):                              # back-to-back traffic, no idle gap of 11 bits
         med.submit("other", t, msg(0x010, b"\xaa" * 8))
     ev = med.advance(t + 100_000_000)
     back = next(e for e in of(ev, StateChanged) if e.node == "tx")

@@ -57,9 +57,9 @@ def test_every_service_command_runs_locally_and_the_network_completes(compose, t
     procs = {}
     try:
         for name in ("hub", *NODES):
-            log = open(tmp_path / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(_argv(services[name]["command"], env), cwd=tmp_path,
-                                           stdout=log, stderr=subprocess.STDOUT)
+            with open(tmp_path / f"{name}.log", "w") as log:     # the child keeps its own descriptor
+                procs[name] = subprocess.Popen(_argv(services[name]["command"], env), cwd=tmp_path,
+                                               stdout=log, stderr=subprocess.STDOUT)
         codes = {name: proc.wait(timeout=120) for name, proc in procs.items()}
     finally:
         for proc in procs.values():

@@ -15,7 +15,7 @@ import pytest
 
 from network import scenario as scenarios
 from network.inline import run_inline
-from tests.netutil import LiveRun, axebot, pid_alive, port_free
+from tests.netutil import LiveRun, axebot, running, pid_alive, port_free
 
 pytestmark = pytest.mark.slow
 
@@ -26,12 +26,8 @@ def _pose_error(pose: dict, goal: tuple[float, float, float]) -> tuple[float, fl
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    run = LiveRun(tmp_path_factory.mktemp("live") / "run", "--scenario", "idle", "--speed", "4")
-    try:
-        run.wait_running()
+    with running(tmp_path_factory.mktemp("live") / "run", "--scenario", "idle", "--speed", "4") as run:
         yield run
-    finally:
-        run.close()
 
 
 def test_every_role_is_its_own_process_with_its_role_on_the_command_line(live):
@@ -159,7 +155,9 @@ def test_point_json_summary_reports_converged_pose(tmp_path):
     summary = json.loads(out.stdout)
     dpos, dtheta = _pose_error(summary["ground_truth"], (2, 3, 4))
     assert dpos < 0.02 and dtheta < 0.02
-    assert summary["odometry"] is not None
+    odo, gt = summary["odometry"], summary["ground_truth"]
+    assert math.hypot(odo["x_m"] - gt["x_m"], odo["y_m"] - gt["y_m"]) < 0.01   # dead reckoning vs truth
+    assert abs(odo["theta_rad"] - gt["theta_rad"]) < 0.01
 
 
 def test_the_socketcan_backend_is_optional_and_refused_clearly_where_absent(tmp_path):

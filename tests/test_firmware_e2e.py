@@ -10,7 +10,7 @@ import can
 import pytest
 
 from nodes.rtos.trace import read_trace
-from tests.netutil import LiveRun, axebot
+from tests.netutil import LiveRun, axebot, running
 
 pytestmark = pytest.mark.slow
 MS = 1_000_000
@@ -100,12 +100,8 @@ def test_circle_tracks_with_rms_under_3_cm_after_10_s(tmp_path):
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    run = LiveRun(tmp_path_factory.mktemp("fw") / "run", "--scenario", "idle", "--speed", "4")
-    try:
-        run.wait_running()
+    with running(tmp_path_factory.mktemp("fw") / "run", "--scenario", "idle", "--speed", "4") as run:
         yield run
-    finally:
-        run.close()
 
 
 def _psoc(live) -> dict:

@@ -89,3 +89,11 @@ def test_scenario_includes_merge_and_unknown_keys_are_named(tmp_path):
 def test_missing_scenario_lists_the_built_in_ones():
     with pytest.raises(ConfigError, match="point"):
         scenario.load("no-such-scenario")
+
+
+def test_a_users_scenario_can_include_a_built_in_one_by_name(tmp_path):
+    mine = tmp_path / "mine.toml"
+    mine.write_text('include = ["point.toml"]\n[run]\nseed = 7\n')
+    data = scenario.load(mine)
+    assert data["run"]["seed"] == 7 and data["mission"][0]["goal"] == [2.0, 3.0, 4.0]
+    assert "psoc" in data and "plant" in data

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from network.errors import ConfigError
 from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
-    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, send, send_from_isr,
+    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, send_from_isr,
     suspend, take, unlock,
 )
 from nodes.rtos.trace import read_trace, write_trace
@@ -55,8 +55,12 @@ def test_sram_budget_refuses_a_task_set_that_does_not_fit():
 
 def test_sram_budget_accepts_an_exact_fit():
     k = Kernel(KernelConfig(sram_bytes=65536, kernel_heap_overhead_bytes=8192, idle_stack_bytes=512))
-    k.create_task("a", 1, parked, stack_bytes=65536 - 8192 - 512)
+    task = k.create_task("a", 1, parked, stack_bytes=65536 - 8192 - 512)
     k.run_until(MS)
+    assert task.stack_bytes == 65536 - 8192 - 512
+    assert sum(t.stack_bytes for t in k.tasks) + 8192 == 65536      # the idle task's 512 B included
+    with pytest.raises(ConfigError, match="SRAM"):
+        k.create_task("b", 1, parked, stack_bytes=64)               # not one more byte
 
 
 @pytest.mark.parametrize("kwargs, words", [

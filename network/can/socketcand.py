@@ -142,6 +142,10 @@ class SocketcandServer:
                 if now < client.frames_from:
                     client.pending.append(lines)
                 else:
+                    # frames held during the settle time go first, whoever releases them
+                    for chunk in client.pending:
+                        client.out += chunk
+                    client.pending.clear()
                     client.out += lines
         self._wake()
 
