@@ -3,6 +3,7 @@ holds the hand-computed timelines)."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import sys
 import time
@@ -20,8 +21,15 @@ from nodes.rtos import (
 )
 from nodes.rtos.trace import read_trace, write_trace
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from bench_rtos import table2_kernel  # noqa: E402
+from nodes.rtos.taskset import build_kernel, load_taskset
+
+TABLE2 = Path(__file__).resolve().parents[1] / "scenarios" / "table2.toml"
+
+
+def table2_kernel(**kernel: int) -> Kernel:
+    """The shipped Table 2 task set, with its [kernel] table overridden by ``kernel``."""
+    taskset = load_taskset(TABLE2)
+    return build_kernel(dataclasses.replace(taskset, kernel={**taskset.kernel, **kernel}))
 
 MS = 1_000_000
 
@@ -174,8 +182,7 @@ def test_periodic_timer_fires_at_offset_plus_k_periods_and_stops():
 
 
 def test_time_is_integer_and_chronological_in_table2():
-    k = table2_kernel(KernelConfig(context_switch_ns=4_000, tick_isr_ns=3_000,
-                                   isr_entry_ns=500, isr_exit_ns=400))
+    k = table2_kernel(context_switch_ns=4_000, tick_isr_ns=3_000, isr_entry_ns=500, isr_exit_ns=400)
     k.run_until(500 * MS)
     times = [e.t_ns for e in k.trace]
     assert all(type(t) is int for t in times)
@@ -414,7 +421,7 @@ def test_task_lookup_names_the_known_tasks():
 
 
 def test_table2_release_counts_and_no_lost_release():
-    k = table2_kernel(KernelConfig())
+    k = table2_kernel(context_switch_ns=0, tick_isr_ns=0, isr_entry_ns=0, isr_exit_ns=0)
     k.run_until(1000 * MS)
     releases = {}
     for e in k.trace:
@@ -429,7 +436,7 @@ def test_table2_release_counts_and_no_lost_release():
 def test_determinism_same_trace_bytes(tmp_path):
     digests = []
     for n in range(2):
-        k = table2_kernel(KernelConfig(context_switch_ns=4_000, tick_isr_ns=3_000))
+        k = table2_kernel(context_switch_ns=4_000, tick_isr_ns=3_000)
         k.run_until(2000 * MS)
         path = tmp_path / f"run{n}.trace"
         write_trace(path, {"kernel": k.config.as_dict(), "tasks": {}}, k.trace)
@@ -440,7 +447,7 @@ def test_determinism_same_trace_bytes(tmp_path):
 
 
 def test_one_virtual_minute_of_table2_runs_in_well_under_a_second_of_cpu():
-    k = table2_kernel(KernelConfig())
+    k = table2_kernel(context_switch_ns=0, tick_isr_ns=0, isr_entry_ns=0, isr_exit_ns=0)
     t0 = time.process_time()
     k.run_until(60_000 * MS)
     spent = time.process_time() - t0
