@@ -10,7 +10,7 @@ import can
 import pytest
 
 from nodes.rtos.trace import read_trace
-from tests.netutil import LiveRun, axebot, running
+from tests.netutil import axebot, running
 
 pytestmark = pytest.mark.slow
 MS = 1_000_000
