@@ -196,3 +196,16 @@ def test_a_run_driven_from_the_cli_replays_byte_identically(tmp_path):
     assert len((tmp_path / "orig" / "inputs.jsonl").read_text().splitlines()) == 2
     for name in RUN_FILES:
         assert (tmp_path / "orig" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+def test_status_answers_from_every_role_while_a_run_races_at_full_speed(tmp_path):
+    """Status is answered between windows on each node's own loop: consistent, never lost."""
+    with running(tmp_path / "run", "--scenario", "point", "--speed", "max", "--duration", "30") as run:
+        seen = []
+        for _ in range(6):
+            status = run.status()
+            assert all(status["nodes"][role]["alive"] for role in ("hub", "plant", "psoc", "mbed", "netpc"))
+            assert "t_virtual_s" in status["nodes"]["psoc"] and status["ground_truth"] is not None
+            assert status["nodes"]["hub"]["can"]["frames"] >= 0
+            seen.append(status["t_virtual_s"])
+        assert seen == sorted(seen) and seen[-1] > seen[0]

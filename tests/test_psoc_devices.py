@@ -139,3 +139,16 @@ def test_telemetry_line_has_a_valid_checksum():
     for byte in body:
         value ^= byte
     assert checksum == f"{value:02X}\r\n".encode()
+
+
+def test_a_long_run_keeps_no_trace_in_memory_and_its_file_reads_back(tmp_path):
+    from nodes.rtos.trace import read_trace
+
+    node = PsocNode(scenarios.load("point"), tmp_path)
+    for window in range(2000):
+        node.advance(window * MS, (window + 1) * MS, [])
+        assert not node.kernel.trace                     # streamed out at every window end
+    node.close()
+    header, events = read_trace(tmp_path / "psoc_trace.msgpack")
+    assert set(header["tasks"]) == {"kinematic", "motor", "distance", "compass", "accelerometer", "uart"}
+    assert events[-1].t_ns < 2000 * MS and sum(e.kind == "tick" for e in events) == 1999

@@ -40,10 +40,9 @@ def test_motor_driver_turns_volts_into_duty_and_direction_signals():
     t[0] = 5
     driver.set_voltage(1, -3.6)
     driver.set_voltage(2, 100.0)
-    out = wires.take_outbox()
-    assert [e.payload for e in out][-1] == ["bridge", [2, 1.0, 1, False]]
-    assert ["bridge", [1, 0.5, -1, False]] in [e.payload for e in out]
-    assert all(e.t_ns == 5 for e in out)
+    out = wires.take_changes()
+    assert out[-1] == (5, "bridge", [2, 1.0, 1, False])
+    assert (5, "bridge", [1, 0.5, -1, False]) in out
     assert ("psoc.pwm2", -500) in pins
 
 

@@ -103,7 +103,8 @@ class PsocNode(Participant):
         if self.trace_file is not None:
             self.trace_file.write(self.kernel.trace)
             self.kernel.trace.clear()         # the kernel appends to this same list
-        return self.wires.take_outbox() + self.bus.take_outbox()
+        pins = [Envelope(t_ns, SIGNAL, [name, value]) for t_ns, name, value in self.wires.take_changes()]
+        return pins + self.bus.take_outbox()
 
     def _frame_arrives(self, env: Envelope):
         def arrive() -> None:

@@ -1,7 +1,8 @@
 """The PSoC's pins toward the robot, and what the robot's devices show on them.
 
-Outputs (PWM/DIR to the H-bridges, GP2D02 Vin and clock) leave as signals to
-the plant, stamped with the virtual time they change. Inputs arrive as the
+Outputs (PWM/DIR to the H-bridges, the GP2D02 measurement start) are recorded as
+``(t_ns, signal, value)`` changes, stamped with the virtual time they happen; the
+PSoC node hands them to the hub. Inputs arrive as the
 plant's sensor frame once per window and are latched into ``PlantInputs``,
 which the input peripherals (QuadDec, ADC, I2C, GPIO) read.
 """
@@ -11,19 +12,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from network.window import SIGNAL, Envelope
 
 
 class Wires:
     def __init__(self, clock: Callable[[], int]) -> None:
         self._clock = clock
-        self._out: list[Envelope] = []
+        self._changes: list[tuple[int, str, Any]] = []
 
     def drive(self, name: str, value: Any) -> None:
-        self._out.append(Envelope(self._clock(), SIGNAL, [name, value]))
+        self._changes.append((self._clock(), name, value))
 
-    def take_outbox(self) -> list[Envelope]:
-        out, self._out = self._out, []
+    def take_changes(self) -> list[tuple[int, str, Any]]:
+        out, self._changes = self._changes, []
         return out
 
 
