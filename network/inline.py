@@ -15,6 +15,7 @@ from network.can.recorder import BusRecorder
 from network.conductor import Conductor, ConductorConfig, Pacer, run_settings
 from network.host import InlineTransport
 from network.media import Media
+from network.errors import ConfigError
 from network.scenario import check_keys, section
 from nodes.mbed.gateway import MbedGateway
 from nodes.netpc.agent import NetpcAgent
@@ -34,6 +35,9 @@ SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "p
 def check_scenario(scenario: dict[str, Any]) -> None:
     """Build every model once, so a bad scenario is refused before any process starts."""
     import tempfile
+    if "task" in scenario and "kernel" in scenario:
+        raise ConfigError(f"{scenario.get('name')}: a task set for the kernel alone; run it with "
+                          "'axebot schedule FILE', not 'axebot up'")
     check_keys(scenario, SCENARIO_SECTIONS, "scenario")
     check_keys(section(scenario, "report"), ("transient_s",), "report")
     with tempfile.TemporaryDirectory() as tmp:

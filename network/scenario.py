@@ -25,7 +25,8 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 
 def builtin_names() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    """The network scenarios shipped in ``scenarios/`` (not the task sets for ``axebot schedule``)."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml") if "[[task]]" not in p.read_text())
 
 
 def resolve(name_or_path: str | Path) -> Path:
