@@ -72,3 +72,24 @@ def test_odometry_integrates_a_straight_line_and_a_turn():
     for _ in range(100):
         odo.update((0.01 * math.pi / 2 * L / R,) * 3)
     assert odo.pose == pytest.approx((0.0, 0.0, math.pi / 2), abs=1e-9)
+
+
+def test_gains_sent_from_the_netpc_mission_reach_the_psoc_controllers(tmp_path):
+    """NetPC mission -> Ethernet -> mbed -> SetGains frame -> kinematic task (one process)."""
+    import copy
+
+    from network import scenario as scenarios
+    from network.conductor import Conductor, ConductorConfig, Pacer
+    from network.host import InlineTransport
+    from network.inline import build_participants
+    from network.media import Media
+
+    sc = copy.deepcopy(scenarios.load("point"))
+    sc["mission"].append({"at_s": 0.2, "gains": {"kp": 2.5, "ki": 0.01, "wheel_kp": 0.3, "wheel_ki": 0.04}})
+    participants = build_participants(sc, tmp_path)
+    transport = InlineTransport(participants)
+    Conductor(transport, Media(sc, 1), ConductorConfig(1_000_000, 400_000_000), Pacer(None)).run()
+    transport.close()
+    firmware = participants[1].firmware
+    assert firmware.kinematic.pi.kp == (2.5,) * 3 and firmware.kinematic.pi.ki == (0.01,) * 3
+    assert [(w.kp, w.ki) for w in firmware.wheel_pi] == [(0.3, 0.04)] * 3

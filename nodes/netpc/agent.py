@@ -22,21 +22,24 @@ from nodes.netpc.telemetry import TelemetryLog
 
 log = logging.getLogger(__name__)
 TASK_NAMES = {0: "kinematic", 1: "motor", 2: "distance", 3: "compass", 4: "accelerometer", 5: "uart"}
-MISSION_KEYS = ("at_s", "goal", "trajectory", "stop")
+MISSION_KEYS = ("at_s", "goal", "trajectory", "stop", "gains")
 TRAJECTORY_KEYS = ("radius_m", "omega_radps", "theta_rad")
+# the SetGains frame's ranges (network/can/axebot.dbc)
+GAIN_LIMITS = {"kp": 65.535, "ki": 6.5535, "wheel_kp": 6.5535, "wheel_ki": 6.5535}
 
 
 def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, str, dict[str, Any]]]:
     """``[[mission]]`` steps at virtual time ``at_s``: ``goal = [x, y, theta]``,
-    ``trajectory = {radius_m, omega_radps, theta_rad}`` (the §6.2 circle) or ``stop = true``."""
+    ``trajectory = {radius_m, omega_radps, theta_rad}`` (the §6.2 circle), ``stop = true``
+    or ``gains = {kp, ki, wheel_kp, wheel_ki}`` (K_P = kp·I, K_I = ki·I and the wheel PI)."""
     steps = []
     for i, step in enumerate(scenario.get("mission", [])):
         where = f"mission[{i}]"
         check_keys(step, MISSION_KEYS, where)
         at_ns = int(round(require_number(step.get("at_s", 0.0), f"{where}.at_s", minimum=0) * 1e9))
-        kinds = [k for k in ("goal", "trajectory", "stop") if k in step]
+        kinds = [k for k in ("goal", "trajectory", "stop", "gains") if k in step]
         if len(kinds) != 1:
-            raise ConfigError(f"{where}: give exactly one of goal, trajectory, stop")
+            raise ConfigError(f"{where}: give exactly one of goal, trajectory, stop, gains")
         if "goal" in step:
             goal = step["goal"]
             if not isinstance(goal, list) or len(goal) != 3:
@@ -58,6 +61,17 @@ def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, str, dict[str, An
                                                     minimum=-3.2768, maximum=3.2767)),
                 "theta_rad": float(require_number(traj.get("theta_rad", 0.0), f"{where}.trajectory.theta_rad",
                                                   minimum=-32.768, maximum=32.767))}))
+        elif "gains" in step:
+            gains = step["gains"]
+            if not isinstance(gains, dict):
+                raise ConfigError(f"{where}.gains: expected a table {{kp, ki, wheel_kp, wheel_ki}}")
+            check_keys(gains, tuple(GAIN_LIMITS), f"{where}.gains")
+            missing = sorted(set(GAIN_LIMITS) - set(gains))
+            if missing:
+                raise ConfigError(f"{where}.gains: missing {', '.join(missing)}")
+            steps.append((at_ns, "gains", {k: float(require_number(gains[k], f"{where}.gains.{k}", minimum=0,
+                                                                   maximum=top))
+                                           for k, top in GAIN_LIMITS.items()}))
         else:
             steps.append((at_ns, "stop", {}))
     return sorted(steps, key=lambda s: s[0])
