@@ -70,24 +70,24 @@ def paper_claims(events: list) -> dict[str, Any]:
     - "after each iteration the low-level controllers perform at most five
       iterations": motor jobs completed between two kinematic releases;
     - "the other sensors acquire within the 70 ms": compass and accelerometer jobs
-      that end while the distance task is blocked in its long delay.
+      that end while the distance task is blocked with Vin low, i.e. in the
+      conversion wait (its short idle block has Vin high and does not count).
     """
     per_kinematic, most = 0, 0
-    in_long_block = False
+    vin_low = distance_blocked = False
     inside = total = 0
     for ev in events:
         if ev.kind == "release" and ev.name == "kinematic":
             most, per_kinematic = max(most, per_kinematic), 0
         elif ev.kind == "job_end" and ev.name == "motor":
             per_kinematic += 1
+        elif ev.kind == "pin" and ev.name == "psoc.gp2d02_vin":
+            vin_low = ev.arg == 0
         elif ev.kind == "task_state" and ev.name == "distance":
-            if ev.arg == "blocked":
-                in_long_block = True
-            elif in_long_block:
-                in_long_block = False
+            distance_blocked = ev.arg == "blocked"
         elif ev.kind == "job_end" and ev.name in ("compass", "accelerometer"):
             total += 1
-            inside += in_long_block
+            inside += distance_blocked and vin_low
     return {"max_motor_iterations_per_kinematic": max(most, per_kinematic),
             "sensor_jobs_during_distance_block": inside, "sensor_jobs": total}
 
