@@ -1,10 +1,27 @@
-"""The one time master: it advances every participant window by window.
+"""The one time master: conservative, event-driven windows (docs/design.md §3).
 
-Each window ``[t, t + quantum)``: hand each participant the messages the media
-deliver to it in the window, let all of them run (in parallel when they are
-separate processes: none sees another's output of the same window, so the order
-they finish in cannot matter), route what they sent through the media, run the
-CAN bus to the window end, then pace against the wall clock if asked.
+Each round the conductor grants a window only to the participants that have
+something to do before it is safe for them to stop, each up to the earliest
+instant at which a message it does not know of yet could reach it:
+
+- every participant ``p`` said, in its last ``done``, the earliest instant it can
+  send again without new input (its lookahead ``L_p``); with the deliveries already
+  queued for it (``D_p``) its earliest activity is ``a_p = min(L_p, D_p)``;
+- a message sent at ``t`` reaches a neighbour no sooner than ``t + λ`` (the shortest
+  CAN frame, or the Ethernet latency plus one empty frame), so the earliest
+  *unknown* input of ``q`` is the shortest path ``min_p (a_p + λ(p → q))`` over the
+  other participants;
+- ``q``'s own sends cannot come back to it within its window, because a participant
+  ends its window after the instant of its first send;
+- the plant never sends by itself: when the PSoC stops before an input read, the
+  plant alone is granted up to that read's instant and its sample goes back to the
+  PSoC as the next window's first message.
+
+The CAN bus is run up to the earliest instant at which a submission it does not
+know of yet could still take part in an arbitration. Quiet intervals are jumped in
+one window; a participant with nothing to do is not woken. Outside inputs (CLI
+goals, tool frames, faults) are admitted at the commit horizon: the latest instant
+any window has been granted to, so no promise already made is broken.
 Virtual time is an integer count of nanoseconds and nothing else orders events.
 """
 
@@ -14,23 +31,27 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Protocol
 
-from network.media import Media
+from network.errors import ConfigError
+from network.media import CAN_NODES, WIRING, Media
 from network.scenario import check_keys, require_number, section
-from network.window import Done, Grant
+from network.window import NEVER_NS, REPLY, SIGNAL, Done, Envelope, Grant
 
 ROLES = ("plant", "psoc", "mbed", "netpc")
-RUN_KEYS = ("seed", "quantum_ms", "duration_s")
+PASSIVE = "plant"                 # answers sample requests only; never sends by itself
+RUN_KEYS = ("seed", "duration_s")
+PACED_AHEAD_NS = 1_000_000        # a paced run grants at most this far past the wall clock
+LAG_BUCKET_NS = 20_000            # resolution of the paced-lag percentiles
+LAG_BUCKETS = 5_000               # 0..100 ms; larger lags count in the last bucket (and in max)
+FALLING_BEHIND_NS = 100_000_000   # a paced run this far behind the wall clock says so, once
 
 
 def run_settings(scenario: dict) -> dict:
-    """The scenario's [run] table: seed and window length."""
+    """The scenario's [run] table: the seed."""
     table = section(scenario, "run")
+    if "quantum_ms" in table:
+        raise ConfigError("run.quantum_ms: windows are event-driven now (docs/design.md §3); remove the key")
     check_keys(table, RUN_KEYS, "run")
-    return {
-        "seed": require_number(table.get("seed", 1), "run.seed", integer=True),
-        "quantum_ns": int(round(require_number(table.get("quantum_ms", 1), "run.quantum_ms",
-                                               minimum=0.01, maximum=100) * 1_000_000)),
-    }
+    return {"seed": require_number(table.get("seed", 1), "run.seed", integer=True)}
 
 
 class Transport(Protocol):
@@ -45,30 +66,66 @@ class ParticipantFailed(RuntimeError):
 
 
 class Pacer:
-    """Keeps virtual time on the wall clock at ``speed`` (None: as fast as possible)."""
+    """Keeps virtual time on the wall clock at ``speed`` (None: as fast as possible).
 
-    def __init__(self, speed: float | None) -> None:
+    A paced run never grants further than ``PACED_AHEAD_NS`` past the wall clock's
+    virtual instant; the lag is how far the network's commit horizon is behind that
+    instant when a round starts (percentiles over the run, resolution 20 µs).
+    """
+
+    def __init__(self, speed: float | None, log: Callable[[str], None] | None = None) -> None:
         self.speed = speed
+        self._log = log
         self._wall_start = time.monotonic()
         self._virtual_start_ns = 0
-        self.lag_s = 0.0
-        self.max_lag_s = 0.0
+        self.lag_ns = 0
+        self.max_lag_ns = 0
+        self._lags = [0] * LAG_BUCKETS
+        self._warned = False
 
     def restart(self, t_ns: int) -> None:
         self._wall_start = time.monotonic()
         self._virtual_start_ns = t_ns
 
-    def wait_until(self, t_ns: int) -> None:
+    def wall_virtual_ns(self) -> int:
+        """The virtual instant the wall clock is at now."""
+        return self._virtual_start_ns + int((time.monotonic() - self._wall_start) * self.speed * 1e9)
+
+    def limit_ns(self) -> int:
+        return NEVER_NS if self.speed is None else self.wall_virtual_ns() + PACED_AHEAD_NS
+
+    def note(self, horizon_ns: int) -> None:
+        """Record the lag of the network's commit horizon behind the wall clock."""
         if self.speed is None:
             return
-        target = self._wall_start + (t_ns - self._virtual_start_ns) / 1e9 / self.speed
-        ahead = target - time.monotonic()
-        if ahead > 0:
-            time.sleep(ahead)
-            self.lag_s = 0.0
-        else:
-            self.lag_s = -ahead
-            self.max_lag_s = max(self.max_lag_s, self.lag_s)
+        lag = max(0, self.wall_virtual_ns() - horizon_ns)
+        self.lag_ns = lag
+        self.max_lag_ns = max(self.max_lag_ns, lag)
+        self._lags[min(lag // LAG_BUCKET_NS, LAG_BUCKETS - 1)] += 1
+        if lag > FALLING_BEHIND_NS and not self._warned and self._log is not None:
+            self._warned = True
+            self._log(f"cannot keep up with --speed {self.speed:g}: {lag / 1e9:.3f} virtual s behind "
+                      f"the wall clock at t={horizon_ns / 1e9:.3f} s (real-time factor "
+                      f"{self.real_time_factor(horizon_ns):.2f}); the run goes on, slower")
+
+    def wait_for(self, t_ns: int) -> None:
+        """Sleep until the wall clock lets a window reach past ``t_ns`` (at most 50 ms)."""
+        ahead_s = (t_ns - PACED_AHEAD_NS - self.wall_virtual_ns()) / 1e9 / self.speed
+        time.sleep(min(max(ahead_s, 0.0002), 0.05))
+
+    def lag_percentiles(self) -> dict[str, float]:
+        total = sum(self._lags)
+        out = {"samples": total, "max_ms": self.max_lag_ns / 1e6}
+        for name, q in (("p50_ms", 0.50), ("p99_ms", 0.99)):
+            seen, rank = 0, q * total
+            for i, n in enumerate(self._lags):
+                seen += n
+                if total and seen >= rank:
+                    out[name] = (i + 1) * LAG_BUCKET_NS / 1e6   # the bucket's upper edge
+                    break
+            else:
+                out[name] = 0.0
+        return out
 
     def real_time_factor(self, t_ns: int) -> float:
         wall = time.monotonic() - self._wall_start
@@ -77,8 +134,17 @@ class Pacer:
 
 @dataclass
 class ConductorConfig:
-    quantum_ns: int = 1_000_000
     end_ns: int | None = None
+
+
+@dataclass
+class _Clock:
+    """What the conductor knows of one participant."""
+
+    reached_ns: int = 0
+    lookahead_ns: int = 0                # at t = 0 anyone may send at once
+    sample_ns: int | None = None         # stopped before a read, waiting for this sample
+    grants: int = 0
 
 
 class Conductor:
@@ -89,40 +155,198 @@ class Conductor:
         self.config = config
         self.pacer = pacer
         self.roles = tuple(roles)
-        self.t_ns = 0
+        self.active = tuple(r for r in self.roles if r != PASSIVE)
+        self.clocks = {role: _Clock() for role in self.roles}
+        self.horizon_ns = 0           # the latest instant any window was granted to
         self.seq = 0
         self.before_window: list[Callable[[int], None]] = []
+        self.on_reply: Callable[[str, Envelope], None] = lambda role, env: None
+        edges = [(p, q, d) for p in self.active for q in self.active
+                 if (d := media.min_delay_ns(p, q)) is not None]
+        # the message paths that avoid one participant (None: all of them), for the lookahead rules
+        self._edges = {without: [(p, q, d) for p, q, d in edges if without not in (p, q)]
+                       for without in (None, *self.active)}
+        self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
+        self.t_ns = 0
 
-    def step(self) -> None:
-        t0 = self.t_ns
-        t1 = t0 + self.config.quantum_ns
+    def _virtual_ns(self) -> int:
+        """The run's virtual time: the instant the whole network is done with. A
+        participant with nothing to do before ``a_p`` is as good as there already."""
+        earliest = self._earliest_activity()
+        return min(self.horizon_ns, *(max(self.clocks[p].reached_ns, earliest[p]) for p in self.active))
+
+    # ------------------------------------------------------------------ rounds
+    def step(self) -> bool:
+        """One round; False if nothing could be granted (the pacer holds the run back)."""
         for hook in self.before_window:
-            hook(t0)
-        boxes = self.media.inboxes(t0, t1)
-        grants = {role: Grant(self.seq, t0, t1, boxes.get(role, [])) for role in self.roles}
+            hook(self.commit_ns())
+        limit = self.pacer.limit_ns()
+        if self.config.end_ns is not None:
+            limit = min(limit, self.config.end_ns)
+        grants = self._plan(limit)
+        if not grants:
+            if limit >= NEVER_NS or (limit == self.config.end_ns and self.pacer.speed is None):
+                raise ParticipantFailed("hub", f"no participant can advance at t={self.t_ns} ns "
+                                        f"({self._describe()}): a conductor bug")
+            return False
         dones = self.transport.exchange(grants)
-        for role in self.roles:          # fixed order: the media see one sequence
-            done = dones[role]
-            if done.error:
-                raise ParticipantFailed(role, done.error)
-            self.media.route(role, done.outbox)
-        self.media.advance(t1)
-        self.t_ns = t1
+        for role in self.roles:              # fixed order: the media see one sequence
+            if role in grants:
+                self._accept(role, grants[role], dones[role])
         self.seq += 1
-        self.pacer.wait_until(t1)
+        self.horizon_ns = max(self.horizon_ns, *(g.t_end_ns for g in grants.values()))
+        self.t_ns = self._virtual_ns()
+        self.pacer.note(self.t_ns)
+        return True
+
+    def commit_ns(self) -> int:
+        """Where an outside input enters: nothing granted so far can have passed it."""
+        return max(self.horizon_ns, self.media.can.now_ns)
+
+    def _accept(self, role: str, grant: Grant, done: Done) -> None:
+        if done.error:
+            raise ParticipantFailed(role, done.error)
+        if done.role != role or not grant.t_start_ns <= done.reached_ns <= grant.t_end_ns \
+                or done.lookahead_ns < done.reached_ns:
+            raise ParticipantFailed(role, f"answered outside its window [{grant.t_start_ns}, "
+                                          f"{grant.t_end_ns}): reached {done.reached_ns}")
+        clock = self.clocks[role]
+        clock.reached_ns = done.reached_ns
+        clock.lookahead_ns = done.lookahead_ns
+        clock.sample_ns = done.sample_ns
+        clock.grants += 1
+        if role == PASSIVE:          # the sample is on its way: the reader may go on
+            for other in self.active:
+                if self.clocks[other].sample_ns == done.reached_ns and WIRING.get(other) == PASSIVE:
+                    self.clocks[other].sample_ns = None
+        replies = [env for env in done.outbox if env.kind == REPLY]
+        for env in replies:
+            self.on_reply(role, env)
+        self.media.route(role, [env for env in done.outbox if env.kind != REPLY] if replies else done.outbox)
+
+    # ---------------------------------------------------------------- planning
+    def _plan(self, limit_ns: int) -> dict[str, Grant]:
+        grants: dict[str, Grant] = {}
+        self._sample_grant(grants)
+        while True:
+            bus_was = self.media.can.now_ns
+            self._advance_can(self._earliest_activity(), limit_ns)
+            earliest = self._earliest_activity()
+            for q in self.active:
+                self._maybe_grant(q, earliest, limit_ns, grants)
+            # a round in which only the bus moved (a frame reached its end) plans again
+            if grants or self.media.can.now_ns == bus_was:
+                break
+        if not grants and self.finished_active():
+            self._final_plant_grant(grants)
+        return grants
+
+    def _maybe_grant(self, q: str, earliest: dict[str, int], limit_ns: int, grants: dict[str, Grant]) -> None:
+        clock = self.clocks[q]
+        if clock.sample_ns is not None:
+            return                               # waits for the plant's sample
+        t_end = min(self._earliest_unknown_input(q, earliest), limit_ns)
+        # an idle participant is woken only when it has something to do, or to end the run
+        if t_end > clock.reached_ns and (earliest[q] < t_end or t_end == self.config.end_ns):
+            grants[q] = self._grant(q, t_end)
+
+    def _sample_grant(self, grants: dict[str, Grant]) -> None:
+        for role in self.active:
+            t_sample = self.clocks[role].sample_ns
+            if t_sample is not None and WIRING.get(role) == PASSIVE and PASSIVE not in grants:
+                grants[PASSIVE] = self._grant(PASSIVE, t_sample, inclusive=True)
+
+    def _final_plant_grant(self, grants: dict[str, Grant]) -> None:
+        end = self.config.end_ns
+        if self.clocks[PASSIVE].reached_ns < end and PASSIVE in self.roles:
+            grants[PASSIVE] = self._grant(PASSIVE, end, inclusive=False)
+
+    def _grant(self, role: str, t_end_ns: int, inclusive: bool = False) -> Grant:
+        """``inclusive``: the plant's window also takes the pin changes at its end instant,
+        made before the read that asked for the sample."""
+        t_start = self.clocks[role].reached_ns
+        inbox = self.media.inbox(role, t_start, t_end_ns + 1 if inclusive else t_end_ns)
+        return Grant(self.seq, t_start, t_end_ns, inbox)
+
+    def _earliest_activity(self) -> dict[str, int]:
+        """a_p: the earliest instant each participant may act (and so send)."""
+        out = {}
+        bus = self.media.can.next_delivery_bound_ns()
+        for p in self.active:
+            clock = self.clocks[p]
+            t = clock.reached_ns if clock.sample_ns is not None else clock.lookahead_ns
+            d = self.media.next_delivery_ns(p)
+            if d is not None and d < t:
+                t = d
+            if bus is not None and bus < t and p in CAN_NODES:
+                t = bus
+            out[p] = t
+        return out
+
+    def _earliest_send(self, earliest: dict[str, int], without: str | None = None) -> dict[str, int]:
+        """EOT_p: the earliest instant each participant may send, through chains of
+        messages among the others (Bellman-Ford on a handful of nodes)."""
+        eot = {p: t for p, t in earliest.items() if p != without}
+        edges = self._edges[without]
+        for _ in range(len(eot) - 1):
+            for p, q, d in edges:
+                if eot[p] + d < eot[q]:
+                    eot[q] = eot[p] + d
+        return eot
+
+    def _earliest_unknown_input(self, q: str, earliest: dict[str, int]) -> int:
+        eot = self._earliest_send(earliest, without=q)
+        t = min((eot[p] + d for p, d in self._into[q]), default=NEVER_NS)
+        if q in CAN_NODES:
+            bus = self.media.can.next_delivery_bound_ns()
+            if bus is not None and bus < t:
+                t = bus
+        return t
+
+    def _advance_can(self, earliest: dict[str, int], limit_ns: int) -> None:
+        """Run the bus up to where a submission not known yet could still change it:
+        one sent at ``t`` waits for the bus to be free, so it counts from max(t, bus free)."""
+        eot = self._earliest_send(earliest)
+        bus_free = self.media.can.bus_free_ns
+        t = min((max(eot[p], bus_free) for p in CAN_NODES if p in eot), default=NEVER_NS)
+        t = min(t, limit_ns)
+        if t < NEVER_NS:
+            self.media.advance_can(t)
+
+    # ----------------------------------------------------------------- the run
+    def finished_active(self) -> bool:
+        end = self.config.end_ns
+        return end is not None and all(self.clocks[r].reached_ns >= end for r in self.active)
 
     def finished(self) -> bool:
-        return self.config.end_ns is not None and self.t_ns >= self.config.end_ns
+        end = self.config.end_ns
+        return end is not None and all(self.clocks[r].reached_ns >= end for r in self.roles)
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> str:
-        """Run until the end time or until ``should_stop()``; returns why it stopped."""
+        """Run until the end time or until ``should_stop()``; returns why it stopped.
+        A stop ends the run at the commit horizon, so every file ends at one instant."""
         self.pacer.restart(self.t_ns)
+        reason = "duration"
         while not self.finished():
-            if should_stop():
-                return "stopped"
-            self.step()
-        return "duration"
+            if reason != "stopped" and should_stop():
+                reason = "stopped"
+                self.config.end_ns = self.commit_ns()
+                continue
+            if not self.step():
+                self.pacer.wait_for(self.pacer.limit_ns())
+        return reason
 
     def stop_participants(self) -> None:
-        grants = {role: Grant(self.seq, self.t_ns, self.t_ns, [], stop=True) for role in self.roles}
+        t = self.t_ns
+        grants = {role: Grant(self.seq, t, t, [], stop=True) for role in self.roles}
         self.transport.exchange(grants)
+
+    def stats(self) -> dict:
+        virtual_s = self.t_ns / 1e9
+        return {"rounds": self.seq, "rounds_per_virtual_s": round(self.seq / virtual_s, 1) if virtual_s else 0.0,
+                "windows_per_role": {r: c.grants for r, c in self.clocks.items()},
+                "paced_lag": self.pacer.lag_percentiles()}
+
+    def _describe(self) -> str:
+        return "; ".join(f"{r}: reached {c.reached_ns}, lookahead {c.lookahead_ns}, sample {c.sample_ns}"
+                         for r, c in self.clocks.items())

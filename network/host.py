@@ -26,11 +26,12 @@ class ParticipantHost:
             self.close()
             return Done(grant.seq, self.participant.role)
         try:
-            outbox = self.participant.advance(grant.t_start_ns, grant.t_end_ns, grant.inbox)
+            step = self.participant.advance(grant.t_start_ns, grant.t_end_ns, grant.inbox)
         except Exception as err:
             log.error("window [%d, %d) failed:\n%s", grant.t_start_ns, grant.t_end_ns, traceback.format_exc())
             return Done(grant.seq, self.participant.role, error=f"{type(err).__name__}: {err}")
-        return Done(grant.seq, self.participant.role, outbox)
+        return Done(grant.seq, self.participant.role, step.outbox, None, step.reached_ns, step.lookahead_ns,
+                    step.sample_ns)
 
     def close(self) -> None:
         if not self.closed:

@@ -28,23 +28,29 @@ from network.conductor import ROLES, Conductor, ConductorConfig, Pacer, Particip
 from network.media import Media
 from network.node_process import answer_status
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
-from network.window import Done, Grant, decode_done, encode_grant
+from network.window import Done, Envelope, Grant, ProtocolError, decode_done, encode_grant
 
 ATTACH_TIMEOUT_S = 30.0
 WINDOW_TIMEOUT_S = 30.0
 
 
 class ZenohTransport:
-    """Grants out on ``<prefix>/<role>/grant``, answers back on ``<prefix>/<role>/done``."""
+    """Grants out on ``<prefix>/<role>/grant``, answers back on ``<prefix>/<role>/done``.
 
-    def __init__(self, session: zenoh.Session, prefix: str, roles: tuple[str, ...]) -> None:
+    A malformed answer is counted, logged and dropped; only an answer to the grant
+    that role was sent counts."""
+
+    def __init__(self, session: zenoh.Session, prefix: str, roles: tuple[str, ...],
+                 log: Any = None) -> None:
         self.roles = roles
-        self._answers: queue.Queue[bytes] = queue.Queue()
+        self._log = log
+        self.malformed = 0
         self._publishers = {
             role: session.declare_publisher(keys.grant(prefix, role), express=True,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
             for role in roles}
-        session.declare_subscriber(keys.done(prefix), lambda s: self._answers.put(s.payload.to_bytes()))
+        self._answers: queue.SimpleQueue = queue.SimpleQueue()
+        session.declare_subscriber(keys.done(prefix), lambda s: self._answers.put((str(s.key_expr), s.payload.to_bytes())))
         self.alive: set[str] = set()
         self._alive_changed = threading.Event()
         session.liveliness().declare_subscriber(keys.alive(prefix, "*"), self._on_token, history=True)
@@ -76,16 +82,23 @@ class ZenohTransport:
         deadline = time.monotonic() + WINDOW_TIMEOUT_S
         while len(dones) < len(grants):
             try:
-                done = decode_done(self._answers.get(timeout=0.1))
+                key, payload = self._answers.get(timeout=0.1)
             except queue.Empty:
                 dead = [r for r in grants if r not in dones and r not in self.alive]
                 if dead:
-                    raise ParticipantFailed(dead[0], "process left the network") from None
+                    raise ParticipantFailed(dead[0], "process left the network")
                 if time.monotonic() > deadline:
                     late = [r for r in grants if r not in dones]
-                    raise ParticipantFailed(late[0], f"no answer within {WINDOW_TIMEOUT_S:.0f} s") from None
+                    raise ParticipantFailed(late[0], f"no answer within {WINDOW_TIMEOUT_S:.0f} s")
                 continue
-            if done.seq == seq:
+            try:
+                done = decode_done(payload)
+            except ProtocolError as err:
+                self.malformed += 1
+                if self._log is not None:
+                    self._log.warning("dropped a message on %s: %s", key, err)
+                continue
+            if done.seq == seq and done.role in grants and key.endswith(f"/{done.role}/done"):
                 dones[done.role] = done
         return dones
 
@@ -115,15 +128,21 @@ class Hub:
         except BaseException:
             self._resources.close()
             raise
-        self.transport = ZenohTransport(session, self.prefix, ROLES)
+        self.transport = ZenohTransport(session, self.prefix, ROLES, self.log)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
-        self.conductor = Conductor(self.transport, self.media,
-                                   ConductorConfig(settings["quantum_ns"], end_ns), Pacer(args.speed))
+        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns),
+                                   Pacer(args.speed, self.log.warning))
         self.conductor.before_window.append(self._admit_external)
+        self.conductor.on_reply = self._reply
         self._faults: queue.Queue[zenoh.Query] = queue.Queue()
         self._status_queries: queue.Queue[zenoh.Query] = queue.Queue()
+        self._inputs: queue.Queue[zenoh.Query] = queue.Queue()
+        self._waiting_inputs: dict[int, zenoh.Query] = {}
+        self._input_ids = 0
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
+        # a CLI goal for the NetPC enters through the time master, which gives it its instant
+        session.declare_queryable(keys.external_input(self.prefix, "netpc"), self._inputs.put)
 
     def _on_can_frame(self, msg: Any, sender: str) -> None:
         self.recorder.record(msg)
@@ -132,12 +151,13 @@ class Hub:
             self.vcan.mirror(msg)
 
     def _admit_external(self, t_ns: int) -> None:
-        """Tool frames, fault requests and status queries are handled at a window start,
-        never mid-window and never on Zenoh's thread: one consistent snapshot each."""
+        """Tool frames, fault requests, CLI inputs and status queries are handled between
+        rounds, never on Zenoh's thread, at the commit horizon ``t_ns``."""
         answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
         self.media.submit_tool_frames(t_ns, self.socketcand.drain_tool_frames())
         if self.vcan is not None:
             self.media.submit_tool_frames(t_ns, self.vcan.drain())
+        self._admit_inputs(t_ns)
         while True:
             try:
                 query = self._faults.get_nowait()
@@ -154,18 +174,47 @@ class Hub:
             query.reply(query.key_expr, json.dumps(answer))
             query.drop()
 
+    def _admit_inputs(self, t_ns: int) -> None:
+        while True:
+            try:
+                query = self._inputs.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                request = msgpack.unpackb(query.payload.to_bytes()) if query.payload else {}
+            except Exception as err:  # whatever a client sends, it gets an answer
+                query.reply(query.key_expr, json.dumps({"ok": False, "error": f"input does not decode: {err}"}))
+                query.drop()
+                continue
+            self._input_ids += 1
+            self._waiting_inputs[self._input_ids] = query
+            self.media.submit_input(t_ns, "netpc", self._input_ids, request)
+
+    def _reply(self, role: str, env: Envelope) -> None:
+        """The NetPC's answer to an input: back to the client that asked."""
+        try:
+            request_id, answer = env.payload
+            query = self._waiting_inputs.pop(request_id)
+        except (KeyError, TypeError, ValueError):
+            self.log.warning("t=%d ns: %s answered an input nobody asked for", env.t_ns, role)
+            return
+        query.reply(query.key_expr, json.dumps(answer))
+        query.drop()
+
     def status(self) -> dict[str, Any]:
         c = self.conductor
-        return {"t_virtual_s": c.t_ns / 1e9, "windows": c.seq, "quantum_ms": c.config.quantum_ns / 1e6,
+        t_ns = c.t_ns
+        return {"t_virtual_s": t_ns / 1e9, "commit_horizon_s": c.commit_ns() / 1e9,
                 "speed": "max" if c.pacer.speed is None else c.pacer.speed,
-                "lag_ms": round(c.pacer.lag_s * 1000, 3), "max_lag_ms": round(c.pacer.max_lag_s * 1000, 3),
-                "real_time_factor": round(c.pacer.real_time_factor(c.t_ns), 3),
+                "lag_ms": round(c.pacer.lag_ns / 1e6, 3), "max_lag_ms": round(c.pacer.max_lag_ns / 1e6, 3),
+                "real_time_factor": round(c.pacer.real_time_factor(t_ns), 3),
                 "socketcand": {"host": "127.0.0.1", "port": self.socketcand.port, "channel": "can0"},
-                **self.media.stats()}
+                "malformed_dones": self.transport.malformed,
+                **c.stats(), **self.media.stats()}
 
     def run(self) -> int:
         self.transport.wait_attached(ATTACH_TIMEOUT_S, self.stopping)
-        self.log.info("all nodes attached; conducting (quantum %d ns)", self.conductor.config.quantum_ns)
+        self.log.info("all nodes attached; conducting (event-driven windows)")
         reason = self.conductor.run(should_stop=self.stopping.is_set)
         # the nodes close their files at the same window boundary, whatever ended the run
         self.conductor.stop_participants()
@@ -176,6 +225,10 @@ class Hub:
         return 0
 
     def close(self) -> None:
+        for query in self._waiting_inputs.values():   # a client whose input never ran still hears why
+            query.reply(query.key_expr, json.dumps({"ok": False, "error": "the run ended before the input"}))
+            query.drop()
+        self._waiting_inputs.clear()
         self._resources.close()
 
 

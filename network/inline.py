@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from network.can.recorder import BusRecorder
 from network.conductor import Conductor, ConductorConfig, Pacer, run_settings
@@ -46,18 +46,45 @@ def check_scenario(scenario: dict[str, Any]) -> None:
             participant.close()
 
 
+class InlineRun:
+    """The whole network in this process: the same conductor, media and participants
+    as ``axebot up``, no Zenoh and no other process, and the same files.
+
+    ``speed`` paces it like a distributed run (None: as fast as possible).
+    ``participants`` maps each role to its model, to look at firmware or plant state.
+    """
+
+    def __init__(self, scenario: dict[str, Any], run_dir: Path, duration_s: float | None,
+                 speed: float | None = None) -> None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+        self.run_dir = run_dir
+        settings = run_settings(scenario)
+        self.recorder = BusRecorder(run_dir / "can.log")
+        self.media = Media(scenario, settings["seed"], on_can_frame=lambda msg, sender: self.recorder.record(msg))
+        built = build_participants(scenario, run_dir)
+        self.participants = {p.role: p for p in built}
+        self.transport = InlineTransport(built)
+        end_ns = None if duration_s is None else int(round(duration_s * 1e9))
+        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns), Pacer(speed))
+
+    def run(self, should_stop: Callable[[], bool] = lambda: False) -> dict[str, Any]:
+        """Run to the end (or until ``should_stop()``), close every file, write
+        ``hub_stats.json`` as the hub would, and return those statistics."""
+        try:
+            reason = self.conductor.run(should_stop)
+        finally:
+            self.close()
+        c = self.conductor
+        stats = {"t_virtual_s": c.t_ns / 1e9, "ended_by": reason, "mode": "inline",
+                 "real_time_factor": round(c.pacer.real_time_factor(c.t_ns), 3), **c.stats(), **self.media.stats()}
+        (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        return stats
+
+    def close(self) -> None:
+        self.transport.close()
+        self.recorder.close()
+
+
 def run_inline(scenario: dict[str, Any], run_dir: Path, duration_s: float) -> dict[str, Any]:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
-    settings = run_settings(scenario)
-    recorder = BusRecorder(run_dir / "can.log")
-    media = Media(scenario, settings["seed"], on_can_frame=lambda msg, sender: recorder.record(msg))
-    transport = InlineTransport(build_participants(scenario, run_dir))
-    conductor = Conductor(transport, media, ConductorConfig(settings["quantum_ns"], int(round(duration_s * 1e9))),
-                          Pacer(None))
-    try:
-        conductor.run()
-    finally:
-        transport.close()
-        recorder.close()
-    return media.stats()
+    return InlineRun(scenario, run_dir, duration_s).run()

@@ -53,6 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
     p.add_argument("--vcan", metavar="IFACE", default=None,
                    help="optional: mirror the bus onto a kernel SocketCAN interface (e.g. vcan0) in real-time runs")
+    p.add_argument("--inline", action="store_true",
+                   help="run the same network in this one process, without Zenoh: the same files, faster; "
+                        "nothing can attach to it while it runs (no goal, status or CAN tools)")
     p.set_defaults(func=run)
     register_prepare(subparsers)
     r = subparsers.add_parser("replay", help="run a finished run again, with its CLI inputs at their virtual times",
@@ -63,6 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--speed", default="max", help="default: max")
     r.add_argument("--run-dir", type=Path, default=None, help="default: runs/<new run-id>")
     r.add_argument("--json", action="store_true")
+    r.add_argument("--inline", action="store_true", help="replay in this one process (same files)")
     r.set_defaults(func=run_replay)
 
 
@@ -88,6 +92,8 @@ def run_replay(args: argparse.Namespace) -> int:
     check_scenario(scenario)
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    if args.inline:
+        return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json)
     return Network(run_dir, run_id, scenario, speed, duration).run(json_summary=args.json)
 
 
@@ -99,6 +105,10 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
     if duration is None and speed is None:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
+    if args.inline and args.vcan is not None:
+        raise UserError("--vcan mirrors a live bus; an --inline run has none: leave one of them out")
+    if args.inline and duration is None:
+        raise UserError("--inline runs until --duration (or run.duration_s in the scenario): give one")
     if args.vcan is not None:
         from network.can.vcan_bridge import socketcan_available
         if not socketcan_available(args.vcan):
@@ -107,8 +117,35 @@ def run(args: argparse.Namespace) -> int:
                             "'-i axebot' without it")
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    if args.inline:
+        return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json)
     network = Network(run_dir, run_id, scenario, speed, duration, vcan=args.vcan)
     return network.run(json_summary=args.json)
+
+
+def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: float | None,
+                   duration: float, json_summary: bool) -> int:
+    """``axebot up --inline``: the network in this process; Ctrl-C ends it at one instant."""
+    from network.inline import InlineRun
+    say = (lambda *a: print(*a, file=sys.stderr)) if json_summary else print
+    runs.write_run(run_dir, {"run_id": run_id, "state": "running", "launcher_pid": os.getpid(), "mode": "inline",
+                             "router": None, "key_prefix": None, "scenario": scenario.get("name"),
+                             "speed": speed or "max", "duration_s": duration, "socketcand": None, "uart_pty": None})
+    say(f"axebot: inline run {run_id} ({scenario.get('name')}, speed {'max' if speed is None else speed}, "
+        f"{duration:g} s virtual) in {run_dir}")
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        stats = InlineRun(scenario, run_dir, duration, speed).run(should_stop=stop.is_set)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    runs.update_run(run_dir, state="finished" if stats["ended_by"] == "duration" else "stopped")
+    from network.report import summarise
+    summary = summarise(run_dir)
+    print(json.dumps(summary, sort_keys=True)) if json_summary else say(summary["text"])
+    say(f"  real-time factor {stats['real_time_factor']:g} ({stats['rounds_per_virtual_s']:g} rounds per virtual s)")
+    return 0
 
 
 def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:

@@ -4,12 +4,16 @@
   reaches its receivers at its end-of-frame time.
 - Ethernet (netpc ⇄ mbed): ``network.ethernet.link``; send time + serialisation
   + latency.
-- Wiring (psoc ⇄ plant): pin and sensor signals; they arrive at their send time.
+- Wiring (psoc ⇄ plant): pin changes and sensor samples; they arrive at their
+  send time.
+- Inputs from outside (a CLI goal for the NetPC) at the instant the hub admits them.
 
-A message is never delivered before the start of the window after the one it was
-sent in (the hub only learns of it when that window ends), so delivery can be
-late by at most one quantum; docs/design.md quantifies this. Deliveries are kept
-in one heap ordered by (time, sequence), so every receiver sees one total order.
+Deliveries wait in one queue per receiver, ordered by (time, kind, sequence), so
+every receiver sees one total order that does not depend on how the hub cut its
+windows. ``min_delay_ns`` and ``next_delivery_ns`` are what the conductor's
+lookahead rules are built on (docs/design.md §3). A delivery is *late* if its
+receiver had already passed its instant when it was handed over; ``lateness``
+measures that for every kind (0 by construction of the protocol, and tested).
 """
 
 from __future__ import annotations
@@ -24,13 +28,15 @@ from network.can.node_bus import from_wire, to_wire
 from network.ethernet.link import EthernetConfig, EthernetLink
 from network.errors import ConfigError
 from network.scenario import check_keys, require_number, section
-from network.window import CAN, ETH, SIGNAL, Envelope
+from network.window import CAN, ETH, INPUT, SIGNAL, Envelope
 
 CAN_NODES = ("mbed", "psoc")
 ETHERNET_NODES = ("netpc", "mbed")
 WIRING = {"psoc": "plant", "plant": "psoc"}
 CAN_KEYS = ("bitrate", "tx_order", "tx_buffers", "faults")
 SUPPORTED_BITRATES = (125_000, 250_000, 500_000, 1_000_000)
+_KIND_ORDER = {INPUT: 0, SIGNAL: 1, CAN: 2, ETH: 3}   # ties at one instant, whatever the windows
+LATENESS_KINDS = ("can", "ethernet", "actuation", "sensor_sample")
 
 
 class Media:
@@ -49,12 +55,13 @@ class Media:
                             listen_only=(node == "tools"))
         self.eth = EthernetLink(EthernetConfig.from_scenario(section(scenario, "ethernet")), seed + 1)
         self._on_can_frame = on_can_frame
-        self._pending: list[tuple[int, int, str, Envelope]] = []
+        self._queues: dict[str, list[tuple[int, int, int, Envelope]]] = {}
         self._seq = 0
         self.undeliverable = 0
-        # how late the window boundary made deliveries, against their physical time
-        self.lateness = {kind: {"count": 0, "total_ns": 0, "max_ns": 0} for kind in (CAN, ETH, SIGNAL)}
+        # how late a delivery reached its receiver, against its physical time
+        self.lateness = {name: {"count": 0, "total_ns": 0, "max_ns": 0} for name in LATENESS_KINDS}
 
+    # ------------------------------------------------------------ what comes in
     def route(self, src: str, outbox: list[Envelope]) -> None:
         for env in outbox:
             if env.kind == CAN and src in CAN_NODES:
@@ -71,8 +78,14 @@ class Media:
         for msg in frames:
             self.can.submit("tools", t_ns, msg)
 
-    def advance(self, t_end_ns: int) -> None:
+    def submit_input(self, t_ns: int, dst: str, request_id: int, request: Any) -> None:
+        """An outside request for ``dst``, admitted by the hub at ``t_ns``."""
+        self._push(t_ns, dst, Envelope(t_ns, INPUT, [request_id, request]))
+
+    def advance_can(self, t_end_ns: int) -> None:
         """Run the CAN bus to ``t_end_ns`` and queue the frames it completed."""
+        if t_end_ns <= self.can.now_ns:
+            return
         for event in self.can.advance(t_end_ns):
             msg = getattr(event, "msg", None)
             if msg is None or not hasattr(event, "receivers"):
@@ -84,25 +97,51 @@ class Media:
             if self._on_can_frame is not None:
                 self._on_can_frame(msg, event.sender)
 
-    def inboxes(self, t_start_ns: int, t_end_ns: int) -> dict[str, list[Envelope]]:
-        """Everything due before ``t_end_ns``, stamped no earlier than ``t_start_ns``."""
-        boxes: dict[str, list[Envelope]] = {}
-        while self._pending and self._pending[0][0] < t_end_ns:
-            t_ns, _, dst, env = heapq.heappop(self._pending)
-            delivered = max(t_ns, t_start_ns)
-            late = self.lateness[env.kind]
-            late["count"] += 1
-            late["total_ns"] += delivered - t_ns
-            late["max_ns"] = max(late["max_ns"], delivered - t_ns)
-            boxes.setdefault(dst, []).append(Envelope(delivered, env.kind, env.payload))
-        return boxes
+    # ---------------------------------------------------- what the conductor asks
+    def min_delay_ns(self, src: str, dst: str) -> int | None:
+        """The shortest time from a send by ``src`` to its delivery at ``dst``, or None
+        if no medium joins them (the plant answers only when asked, see the conductor)."""
+        if src in CAN_NODES and dst in CAN_NODES and src != dst:
+            return self.can.min_frame_ns
+        if src in ETHERNET_NODES and dst in ETHERNET_NODES and src != dst:
+            return self.eth.min_delay_ns()
+        return None
+
+    def next_delivery_ns(self, dst: str) -> int | None:
+        """The earliest delivery queued for ``dst`` (a CAN frame still on its way is
+        ``can.next_delivery_bound_ns``)."""
+        queue = self._queues.get(dst)
+        return queue[0][0] if queue else None
+
+    def inbox(self, dst: str, t_start_ns: int, t_end_ns: int) -> list[Envelope]:
+        """Everything due for ``dst`` before ``t_end_ns``; ``dst`` is at ``t_start_ns``."""
+        queue = self._queues.get(dst)
+        box: list[Envelope] = []
+        while queue and queue[0][0] < t_end_ns:
+            t_ns, _, _, env = heapq.heappop(queue)
+            late_ns = max(0, t_start_ns - t_ns)
+            kind = self._lateness_kind(env.kind, dst)
+            if kind is not None:
+                late = self.lateness[kind]
+                late["count"] += 1
+                late["total_ns"] += late_ns
+                late["max_ns"] = max(late["max_ns"], late_ns)
+            box.append(Envelope(t_ns + late_ns, env.kind, env.payload))
+        return box
 
     def stats(self) -> dict[str, Any]:
-        lateness = {kind: {"deliveries": v["count"], "max_us": v["max_ns"] / 1000,
-                           "mean_us": v["total_ns"] / v["count"] / 1000 if v["count"] else 0.0}
+        lateness = {kind: {"deliveries": v["count"], "max_ns": v["max_ns"],
+                           "mean_ns": round(v["total_ns"] / v["count"]) if v["count"] else 0}
                     for kind, v in self.lateness.items()}
         return {"can": self.can.stats(), "ethernet": self.eth.stats(), "undeliverable": self.undeliverable,
                 "delivery_lateness": lateness}
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _lateness_kind(kind: str, dst: str) -> str | None:
+        if kind == SIGNAL:
+            return "actuation" if dst == "plant" else "sensor_sample"
+        return {CAN: "can", ETH: "ethernet"}.get(kind)
 
     def _route_ethernet(self, src: str, env: Envelope) -> None:
         _, dst, data = env.payload
@@ -114,5 +153,5 @@ class Media:
             self._push(arrival, dst, env)
 
     def _push(self, t_ns: int, dst: str, env: Envelope) -> None:
-        heapq.heappush(self._pending, (t_ns, self._seq, dst, env))
+        heapq.heappush(self._queues.setdefault(dst, []), (t_ns, _KIND_ORDER[env.kind], self._seq, env))
         self._seq += 1

@@ -1,12 +1,14 @@
 """The process around one participant: Zenoh client, grants in, done out.
 
-Start-up order matters: the grant subscriber, the status and input queryables
-exist before the liveliness token is declared, so a hub that sees the token can
-grant the first window at once.
+Start-up order matters: the grant subscriber and the status queryable exist
+before the liveliness token is declared, so a hub that sees the token can grant
+the first window at once.
 
 Zenoh delivers queries on its own thread; the participant is only ever touched by
-the main loop, which answers status queries and applies inputs between windows.
-A status answer is therefore one consistent snapshot at a window boundary.
+the main loop, which answers status queries between windows. A status answer is
+therefore one consistent snapshot at a window boundary. Outside inputs (CLI goals)
+reach a participant only through the hub, inside a grant, at the instant the hub
+gave them.
 """
 
 from __future__ import annotations
@@ -16,14 +18,13 @@ import queue
 import sys
 from typing import Callable
 
-import msgpack
 import zenoh
 
 from network import keys, zenoh_config
 from network.host import ParticipantHost
 from network.participant import Participant
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
-from network.window import decode_grant, encode_done
+from network.window import ProtocolError, decode_grant, encode_done
 
 POLL_S = 0.05
 
@@ -36,8 +37,7 @@ def main(role: str, description: str, factory: Callable[..., Participant],
     scenario = read_scenario(args.run_dir)
     participant = factory(scenario=scenario, run_dir=args.run_dir)
     host = ParticipantHost(participant)
-    grants: queue.Queue[bytes] = queue.Queue()
-    inputs: queue.Queue[zenoh.Query] = queue.Queue()
+    grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     status_queries: queue.Queue[zenoh.Query] = queue.Queue()
     hub_gone = stopping  # the hub vanishing ends this node exactly like SIGTERM
     prefix = args.key_prefix
@@ -50,7 +50,6 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         done_pub = session.declare_publisher(keys.done(prefix, role), express=True,
                                              congestion_control=zenoh.CongestionControl.BLOCK)
         session.declare_queryable(status_key, status_queries.put)
-        session.declare_queryable(keys.external_input(prefix, role), inputs.put)
         session.liveliness().declare_subscriber(
             keys.alive(prefix, "hub"),
             lambda s: hub_gone.set() if s.kind == zenoh.SampleKind.DELETE else None)
@@ -63,7 +62,9 @@ def main(role: str, description: str, factory: Callable[..., Participant],
                 grant = decode_grant(grants.get(timeout=POLL_S))
             except queue.Empty:
                 continue
-            apply_inputs(inputs, participant, grant.t_start_ns)
+            except ProtocolError as err:      # not from the hub's conductor: dropped
+                log.warning("dropped a grant: %s", err)
+                continue
             done = host.handle(grant)
             done_pub.put(encode_done(done))
             t_ns = grant.t_end_ns
@@ -85,24 +86,6 @@ def answer_status(queries: "queue.Queue[zenoh.Query]", key: str, participant: Pa
         except queue.Empty:
             return
         query.reply(key, json.dumps(participant.status()))
-        query.drop()
-
-
-def apply_inputs(inputs: "queue.Queue[zenoh.Query]", participant: Participant, t_ns: int) -> None:
-    """External inputs enter at the start of the window that follows their arrival."""
-    while True:
-        try:
-            query = inputs.get_nowait()
-        except queue.Empty:
-            return
-        try:
-            request = msgpack.unpackb(query.payload.to_bytes()) if query.payload else {}
-            if not isinstance(request, dict):
-                raise ValueError("an input is a map of fields")
-            answer = {"ok": True, "t_virtual_ns": t_ns, **participant.external_input(request)}
-        except Exception as err:  # whatever a client sends, it gets an answer, never a dead node
-            answer = {"ok": False, "error": str(err)}
-        query.reply(query.key_expr, json.dumps(answer))
         query.drop()
 
 

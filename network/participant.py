@@ -12,19 +12,24 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any
 
-from network.window import Envelope
+from network.window import Envelope, Step
 
 
 class Participant(ABC):
     role: str = ""
 
     @abstractmethod
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
         """Run the model over ``[t_start_ns, t_end_ns)``.
 
         ``inbox`` holds the messages delivered in this window, each at its own
         ``t_ns`` (``t_start_ns <= t_ns < t_end_ns``), in delivery order. Returns
-        what the participant sent, each stamped with its virtual send time.
+        what the participant sent, each stamped with its virtual send time, and
+        where it stopped: a participant ends its window after the instant of its
+        first CAN or Ethernet send (a reply could come back before ``t_end_ns``)
+        and may end it earlier; messages of the inbox it has not reached yet stay
+        its own, to be handled when it gets there. ``Step.lookahead_ns`` is the
+        earliest instant it can send again without new input (docs/design.md §3).
         """
 
     def status(self) -> dict[str, Any]:
@@ -32,7 +37,7 @@ class Participant(ABC):
         return {}
 
     def external_input(self, request: dict[str, Any]) -> dict[str, Any]:
-        """An input from outside the emulation (a CLI goal), applied at the next window start."""
+        """An input from outside the emulation (a CLI goal), at the instant the hub admitted it."""
         raise ValueError(f"{self.role} takes no external input")
 
     def close(self) -> None:  # noqa: B027 - an optional hook: most participants write no files

@@ -38,11 +38,18 @@ class RunInfo:
 
     @property
     def router(self) -> str:
+        self._attachable()
         return self.data["router"]
 
     @property
     def key_prefix(self) -> str:
+        self._attachable()
         return self.data["key_prefix"]
+
+    def _attachable(self) -> None:
+        if self.data.get("mode") == "inline":
+            raise UserError(f"run {self.run_id} runs inline, in one process without Zenoh: nothing can attach "
+                            "to it (start it without --inline to send goals or ask its status)")
 
     def is_live(self) -> bool:
         if self.data.get("state") != "running":
@@ -68,7 +75,8 @@ def read_run(run_dir: str | Path) -> RunInfo:
         raise UserError(f"{run_dir}: not a run directory (no {RUN_FILE})") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise UserError(f"{path}: unreadable ({err})") from None
-    if not isinstance(data, dict) or not all(isinstance(data.get(k), str) for k in REQUIRED_KEYS):
+    required = REQUIRED_KEYS[:1] if isinstance(data, dict) and data.get("mode") == "inline" else REQUIRED_KEYS
+    if not isinstance(data, dict) or not all(isinstance(data.get(k), str) for k in required):
         raise UserError(f"{path}: not a run description (needs {', '.join(REQUIRED_KEYS)})")
     return RunInfo(Path(run_dir), data)
 

@@ -1,9 +1,16 @@
 """The time-window protocol between the hub (time master) and the participants.
 
-Each window the hub grants ``[t_start, t_end)`` with the messages delivered to the
-participant in it; the participant runs its model up to ``t_end`` and answers with
-what it sent. Messages carry their virtual send/delivery time in the payload:
-Zenoh's own (wall-clock HLC) timestamps never order anything here.
+The hub grants a participant ``[t_start, t_end)`` with the messages delivered to
+it in that interval; the participant runs its model and answers with what it
+sent and how far it got. Messages carry their virtual send/delivery time in the
+payload: Zenoh's own (wall-clock HLC) timestamps never order anything here.
+
+A participant may end its window early (``Done.reached_ns < t_end``): after the
+instant of its first send on a shared medium (a reply could come back before
+``t_end``), or before an input read whose plant sample it does not have yet
+(``Done.sample_ns``). ``Done.lookahead_ns`` is the earliest instant at which it
+can next send anything, assuming it gets no new input. docs/design.md §3 states
+the rules the hub builds on these and why no message is ever delivered late.
 
 The same encoding is used inline (one process) and distributed (Zenoh), so both
 run exactly the same bytes through the same code.
@@ -19,7 +26,11 @@ import msgpack
 # message kinds crossing the hub
 CAN = "can"        # payload: [arbitration_id, is_extended, is_remote, dlc, data]
 ETH = "eth"        # payload: [src, dst, bytes]
-SIGNAL = "sig"     # payload: {signal_name: value}: wires between plant and PSoC pins
+SIGNAL = "sig"     # payload: [signal_name, value]: wires between plant and PSoC pins
+INPUT = "in"       # payload: [request_id, {fields}]: an outside request (a CLI goal) admitted by the hub
+REPLY = "re"       # payload: [request_id, {answer}]: the participant's answer to an INPUT
+
+NEVER_NS = 1 << 62  # "no next event": a lookahead without one
 
 
 class Envelope(NamedTuple):
@@ -43,6 +54,22 @@ class Done:
     role: str
     outbox: list[Envelope] = field(default_factory=list)
     error: str | None = None
+    reached_ns: int = 0
+    lookahead_ns: int = NEVER_NS
+    sample_ns: int | None = None
+
+
+class Step(NamedTuple):
+    """What ``Participant.advance`` returns: the window's outbox and how far it got."""
+
+    outbox: list[Envelope]
+    reached_ns: int
+    lookahead_ns: int = NEVER_NS
+    sample_ns: int | None = None
+
+
+class ProtocolError(ValueError):
+    """A message on a protocol key that does not decode: counted and dropped by its receiver."""
 
 
 def encode_grant(grant: Grant) -> bytes:
@@ -51,14 +78,24 @@ def encode_grant(grant: Grant) -> bytes:
 
 
 def decode_grant(data: bytes) -> Grant:
-    seq, t0, t1, inbox, stop = msgpack.unpackb(data)
-    return Grant(seq, t0, t1, [Envelope(*e) for e in inbox], stop)
+    try:
+        seq, t0, t1, inbox, stop = msgpack.unpackb(data)
+        return Grant(seq, t0, t1, [Envelope(*e) for e in inbox], stop)
+    except Exception as err:
+        raise ProtocolError(f"grant does not decode: {type(err).__name__}: {err}") from None
 
 
 def encode_done(done: Done) -> bytes:
-    return msgpack.packb([done.seq, done.role, [tuple(e) for e in done.outbox], done.error])
+    return msgpack.packb([done.seq, done.role, [tuple(e) for e in done.outbox], done.error,
+                          done.reached_ns, done.lookahead_ns, done.sample_ns])
 
 
 def decode_done(data: bytes) -> Done:
-    seq, role, outbox, error = msgpack.unpackb(data)
-    return Done(seq, role, [Envelope(*e) for e in outbox], error)
+    try:
+        seq, role, outbox, error, reached, lookahead, sample = msgpack.unpackb(data)
+        if not (isinstance(seq, int) and isinstance(role, str) and isinstance(reached, int)
+                and isinstance(lookahead, int) and (sample is None or isinstance(sample, int))):
+            raise TypeError("field types")
+        return Done(seq, role, [Envelope(*e) for e in outbox], error, reached, lookahead, sample)
+    except Exception as err:
+        raise ProtocolError(f"done does not decode: {type(err).__name__}: {err}") from None

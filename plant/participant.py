@@ -1,9 +1,12 @@
 """The plant as a participant: the robot's physics between the PSoC's pins.
 
-Signals from the PSoC (H-bridge inputs, GP2D02 measurement starts) are applied
-at their instant; the plant integrates to the window end and answers with one
-sensor frame (encoder counts, accelerometer volts, compass registers, latched
-GP2D02 bytes) that the PSoC's input pins show from that instant on.
+The plant never sends by itself: the hub grants it a window only when the PSoC
+stops before an input read, ending exactly at that read's instant. Signals from
+the PSoC (H-bridge inputs, GP2D02 measurement starts) up to and including that
+instant are applied at their own instants; the plant integrates to the window end
+and answers with one sensor frame (encoder counts, accelerometer volts, compass
+registers, latched GP2D02 bytes) sampled at it, so the read sees the robot at its
+own instant.
 Ground truth is written to ``ground_truth.csv`` every ``SAMPLE_NS``.
 """
 
@@ -16,7 +19,7 @@ from typing import Any
 
 from network.participant import Participant, run_file
 from network.scenario import section
-from network.window import SIGNAL, Envelope
+from network.window import SIGNAL, Envelope, Step
 from plant.model import Plant
 
 log = logging.getLogger(__name__)
@@ -41,13 +44,16 @@ class PlantNode(Participant):
             self._csv.writerow(TRUTH_COLUMNS)
         self.ignored_signals = 0
 
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        """The inbox may hold pin changes at ``t_end_ns`` itself: they came before the read."""
         for env in inbox:
             self._run_to(env.t_ns)
-            if env.kind == SIGNAL:
+            if env.kind == SIGNAL and isinstance(env.payload, (list, tuple)) and len(env.payload) == 2:
                 self._apply(env.t_ns, *env.payload)
+            else:
+                self.ignored_signals += 1
         self._run_to(t_end_ns)
-        return [Envelope(t_end_ns, SIGNAL, ["sensors", self.sensor_frame()])]
+        return Step([Envelope(t_end_ns, SIGNAL, ["sensors", self.sensor_frame()])], t_end_ns)
 
     def _run_to(self, t_ns: int) -> None:
         while self._next_sample_ns <= t_ns:

@@ -79,17 +79,12 @@ def test_gains_sent_from_the_netpc_mission_reach_the_psoc_controllers(tmp_path):
     import copy
 
     from network import scenario as scenarios
-    from network.conductor import Conductor, ConductorConfig, Pacer
-    from network.host import InlineTransport
-    from network.inline import build_participants
-    from network.media import Media
+    from network.inline import InlineRun
 
     sc = copy.deepcopy(scenarios.load("point"))
     sc["mission"].append({"at_s": 0.2, "gains": {"kp": 2.5, "ki": 0.01, "wheel_kp": 0.3, "wheel_ki": 0.04}})
-    participants = build_participants(sc, tmp_path)
-    transport = InlineTransport(participants)
-    Conductor(transport, Media(sc, 1), ConductorConfig(1_000_000, 400_000_000), Pacer(None)).run()
-    transport.close()
-    firmware = participants[1].firmware
+    run = InlineRun(sc, tmp_path, duration_s=0.4)
+    run.run()
+    firmware = run.participants["psoc"].firmware
     assert firmware.kinematic.pi.kp == (2.5,) * 3 and firmware.kinematic.pi.ki == (0.01,) * 3
     assert [(w.kp, w.ki) for w in firmware.wheel_pi] == [(0.3, 0.04)] * 3

@@ -27,6 +27,7 @@ CRC15_POLY = 0x4599          # x^15 + x^14 + x^10 + x^8 + x^7 + x^4 + x^3 + 1 (I
 IFS_BITS = 3                 # intermission (ISO 11898-1 §10.4.5)
 TAIL_BITS = 1 + 2 + 7        # CRC delimiter, ACK slot + ACK delimiter, EOF: never stuffed
 STUFFED_FIXED_BITS = {False: 34, True: 54}   # g of Davis et al. 2007: SOF..CRC without data
+MIN_FRAME_BITS = STUFFED_FIXED_BITS[False] + TAIL_BITS   # SOF..EOF of a 0-byte frame, no stuff bit
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ import can
 from network.can import faults as fault_rules
 from network.can.controller import ERROR_ACTIVE, ERROR_PASSIVE, RECOVERY_OCCURRENCES, Controller, Pending
 from network.can.events import ErrorFrame, FaultApplied, FrameDelivered, StateChanged, TxConfirmed
-from network.can.frame import IFS_BITS, EncodedFrame, encode
+from network.can.frame import IFS_BITS, MIN_FRAME_BITS, EncodedFrame, encode
 from network.can.stats import BusStats, id_label
 from network.errors import ConfigError
 
@@ -79,6 +79,8 @@ class CanMedium:
         self._out: list = []             # events of the current advance()
         self._stats = BusStats()
         self._timeline_checked = False
+        self._last_sof_ns = -1
+        self.min_frame_ns = MIN_FRAME_BITS * self.bit_ns   # no frame ends sooner after it is submitted
 
     # ------------------------------------------------------------- public API
     def attach(self, name: str, tx_order: str = "priority", tx_buffers: int = 3, listen_only: bool = False) -> None:
@@ -99,7 +101,7 @@ class CanMedium:
     def submit(self, node: str, t_ns: int, msg: can.Message) -> None:
         """Queue ``msg`` in ``node``'s controller, pending from virtual time ``t_ns``."""
         ctrl = self._controller(node)
-        if not isinstance(t_ns, int) or t_ns < self.now_ns:
+        if not isinstance(t_ns, int) or (t_ns < self.now_ns and not self._still_undecided(t_ns)):
             raise ValueError(f"submit({node!r}, t_ns={t_ns!r}): must be an int >= now_ns={self.now_ns}")
         encode(msg)   # refuse what cannot go on a classical CAN bus, at the edge
         ctrl.enqueue(next(self._seq), t_ns, msg)
@@ -119,6 +121,25 @@ class CanMedium:
         events, self._out = self._out, []
         events.sort(key=lambda e: e.t_ns)    # stable: same-time events keep causal order
         return events
+
+    @property
+    def bus_free_ns(self) -> int:
+        """The earliest instant of the next start of frame: a frame submitted before it waits."""
+        return self._bus_free_ns
+
+    def next_delivery_bound_ns(self) -> int | None:
+        """A lower bound on the instant of the next frame delivery from what was submitted
+        (the frame on the wire, or the next arbitration + the shortest frame), or None."""
+        t_sof = self._next_sof_ns()
+        bound = None if t_sof is None else t_sof + self.min_frame_ns
+        if self._outcomes and (bound is None or self._outcomes[0][0] < bound):
+            bound = self._outcomes[0][0]
+        return bound
+
+    def _still_undecided(self, t_ns: int) -> bool:
+        """A frame pending from ``t_ns`` < now changes nothing already decided if the bus
+        has been busy since before ``t_ns`` until now: it would have waited anyway."""
+        return t_ns > self._last_sof_ns and self._bus_free_ns >= self.now_ns
 
     def inject(self, kind: str, **params: Any) -> None:
         """Apply a fault at ``now_ns`` (at the next frame boundary if a frame is on the wire).
@@ -195,6 +216,7 @@ class CanMedium:
 
     # ----------------------------------------------------------- one frame
     def _start_frame(self, t_sof: int) -> None:
+        self._last_sof_ns = t_sof
         self._count_recessive_runs(t_sof)
         offers = [(item, c) for c in self._nodes.values() if (item := c.candidate(t_sof)) is not None]
         best_key = min(item.key for item, _ in offers)

@@ -29,8 +29,10 @@ def from_wire(payload: list, t_ns: int, channel: str = "axebot") -> can.Message:
 class WindowCanBus(can.BusABC):
     """A node's connection to the emulated bus; ``clock()`` gives its virtual time (ns)."""
 
-    def __init__(self, channel: str, clock: Callable[[], int], **kwargs) -> None:
+    def __init__(self, channel: str, clock: Callable[[], int],
+                 on_send: Callable[[], None] | None = None, **kwargs) -> None:
         self._clock = clock
+        self._on_send = on_send       # the node's hook: a send ends its window after this instant
         self._rx: deque[can.Message] = deque()
         self._tx: list[Envelope] = []
         self.channel_info = f"axebot emulated CAN ({channel})"
@@ -38,6 +40,8 @@ class WindowCanBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._tx.append(Envelope(self._clock(), CAN, to_wire(msg)))
+        if self._on_send is not None:
+            self._on_send()
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         # virtual time does not pass while firmware waits, so never block: callers poll
@@ -46,6 +50,9 @@ class WindowCanBus(can.BusABC):
     def deliver(self, t_ns: int, payload: list) -> None:
         """The medium hands a frame to this node; the node takes it with ``recv(timeout=0)``."""
         self._rx.append(from_wire(payload, t_ns, self.channel_info))
+
+    def has_outbox(self) -> bool:
+        return bool(self._tx)
 
     def take_outbox(self) -> list[Envelope]:
         out, self._tx = self._tx, []

@@ -39,7 +39,9 @@ class EthernetConfig:
 class EthernetLink:
     def __init__(self, config: EthernetConfig, seed: int) -> None:
         self.config = config
-        self._rng = random.Random(seed)
+        # one loss stream per direction: a message's fate does not depend on the other direction's traffic
+        self._seed = seed
+        self._rngs: dict[tuple[str, str], random.Random] = {}
         self._wire_free_ns: dict[tuple[str, str], int] = {}
         self.sent = 0
         self.lost = 0
@@ -48,6 +50,10 @@ class EthernetLink:
     def frame_count(self, size: int) -> int:
         per_frame = self.config.mtu_bytes - 28   # IPv4 + UDP headers inside the MTU
         return max(1, -(-size // per_frame))
+
+    def min_delay_ns(self) -> int:
+        """No message arrives sooner after it is sent: latency + one empty frame on the wire."""
+        return self.config.latency_ns + -(-FRAME_OVERHEAD_BYTES * 8 * 1_000_000_000 // self.config.bandwidth_bps)
 
     def transmit(self, t_ns: int, src: str, dst: str, size: int) -> int | None:
         """Arrival time of a ``size``-byte message sent at ``t_ns``, or None if lost."""
@@ -60,7 +66,10 @@ class EthernetLink:
         self._wire_free_ns[(src, dst)] = end
         self.sent += 1
         self.bytes += size
-        if self.config.loss_rate and self._rng.random() < self.config.loss_rate:
+        rng = self._rngs.get((src, dst))
+        if rng is None:
+            rng = self._rngs[(src, dst)] = random.Random(f"{self._seed}:{src}>{dst}")
+        if self.config.loss_rate and rng.random() < self.config.loss_rate:
             self.lost += 1
             return None
         return end + self.config.latency_ns

@@ -8,8 +8,8 @@ What does not decode on either side is counted and dropped.
 
 from __future__ import annotations
 
-import heapq
 import logging
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ from network.can.node_bus import WindowCanBus
 from network.ethernet import schema
 from network.participant import Participant
 from network.scenario import check_keys, require_number, section
-from network.window import CAN, ETH, Envelope
+from network.window import CAN, ETH, NEVER_NS, Envelope, Step
 
 log = logging.getLogger(__name__)
 MBED_KEYS = ("gateway_latency_us", "heartbeat_ms")
@@ -69,30 +69,38 @@ class MbedGateway(Participant):
         self.bus = WindowCanBus("can0", clock=lambda: self.now_ns + self.latency_ns)
         self._next_heartbeat_ns = 0
         self._eth_out: list[Envelope] = []
+        self._inbox: deque[Envelope] = deque()     # delivered, not reached yet
         self.counter = 0
         self.bridged = 0
         self.can_rejected = 0
         self.eth_rejected = 0
 
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
-        # inbox is in delivery order; heartbeats interleave at their own instants
-        events = [(env.t_ns, 1, i, env) for i, env in enumerate(inbox)]
-        while self._next_heartbeat_ns < t_end_ns:
-            events.append((self._next_heartbeat_ns, 0, -1, None))
-            self._next_heartbeat_ns += self.heartbeat_ns
-        heapq.heapify(events)
-        while events:
-            t_ns, _, _, env = heapq.heappop(events)
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        """Deliveries and heartbeats in time order (the heartbeat first at a tie); the
+        window ends after the instant of the first frame or message sent."""
+        self._inbox.extend(inbox)
+        stop = t_end_ns
+        while True:
+            t_message = self._inbox[0].t_ns if self._inbox else NEVER_NS
+            t_ns = min(self._next_heartbeat_ns, t_message)
+            if t_ns >= stop:
+                break
             self.now_ns = t_ns
-            if env is None:
+            if self._next_heartbeat_ns <= t_message:
+                self._next_heartbeat_ns += self.heartbeat_ns
                 self._heartbeat()
-            elif env.kind == CAN:
-                self.bus.deliver(t_ns, env.payload)
-                self._from_can(self.bus.recv(timeout=0))
-            elif env.kind == ETH:
-                self._from_ethernet(env.payload[2])
+            else:
+                env = self._inbox.popleft()
+                if env.kind == CAN:
+                    self.bus.deliver(t_ns, env.payload)
+                    self._from_can(self.bus.recv(timeout=0))
+                elif env.kind == ETH:
+                    self._from_ethernet(env.payload[2])
+            if self._eth_out or self.bus.has_outbox():
+                stop = min(stop, t_ns + 1)
         out, self._eth_out = self._eth_out, []
-        return out + self.bus.take_outbox()
+        # every send is stamped after the gateway's processing time: the earliest next one
+        return Step(out + self.bus.take_outbox(), stop, min(self._next_heartbeat_ns, t_message) + self.latency_ns)
 
     def _send_eth(self, data: bytes) -> None:
         self._eth_out.append(Envelope(self.now_ns + self.latency_ns, ETH, ["mbed", "netpc", data]))

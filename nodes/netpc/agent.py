@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,7 @@ from network.errors import ConfigError, UserError
 from network.ethernet import schema
 from network.participant import Participant, run_file
 from network.scenario import check_keys, require_number
-from network.window import ETH, Envelope
+from network.window import ETH, INPUT, NEVER_NS, REPLY, Envelope, Step
 from nodes.netpc.goals import validate_goal
 from nodes.netpc.telemetry import TelemetryLog
 
@@ -84,7 +85,8 @@ class NetpcAgent(Participant):
         self.mission = parse_mission(scenario)
         self.telemetry = TelemetryLog(run_file(run_dir, "telemetry.csv"))
         self._inputs = open(run_file(run_dir, "inputs.jsonl"), "w")
-        self._queued: list[tuple[float, float, float]] = []
+        self._inbox: deque[Envelope] = deque()     # delivered, not reached yet
+        self._out: list[Envelope] = []
         self._seq = 0
         self.t_ns = 0
         self.rejected = 0
@@ -94,30 +96,41 @@ class NetpcAgent(Participant):
         self.goal: tuple[float, float, float] | None = None
         self.last_command: dict[str, Any] | None = None
 
-    def external_input(self, request: dict[str, Any]) -> dict[str, Any]:
-        if request.get("cmd") != "goal":
-            raise ValueError(f"unknown command {request.get('cmd')!r}")
+    def external_input(self, t_ns: int, request: dict[str, Any]) -> dict[str, Any]:
+        """A CLI goal, admitted by the hub at ``t_ns``: logged for ``axebot replay`` and sent at once."""
+        if not isinstance(request, dict) or request.get("cmd") != "goal":
+            raise ValueError(f"unknown command {request.get('cmd') if isinstance(request, dict) else request!r}")
         try:
             goal = validate_goal(request.get("x_m"), request.get("y_m"), request.get("theta_rad"))
         except UserError as err:
             raise ValueError(str(err)) from None
-        self._queued.append(goal)
-        self._inputs.write(json.dumps({"t_ns": self.t_ns, "cmd": "goal", "goal": goal}) + "\n")
+        self._inputs.write(json.dumps({"t_ns": t_ns, "cmd": "goal", "goal": goal}) + "\n")
         self._inputs.flush()
+        self._out.append(self._command(t_ns, "goal", dict(zip(("x_m", "y_m", "theta_rad"), goal))))
         return {"goal": goal}
 
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
-        out: list[Envelope] = []
-        while self.mission and self.mission[0][0] < t_end_ns:
-            at_ns, kind, fields = self.mission.pop(0)
-            out.append(self._command(max(at_ns, t_start_ns), kind, fields))
-        for goal in self._queued:
-            out.append(self._command(t_start_ns, "goal", dict(zip(("x_m", "y_m", "theta_rad"), goal))))
-        self._queued.clear()
-        for env in inbox:
-            self._receive(env)
-        self.t_ns = t_end_ns
-        return out
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        """Mission steps and inbox messages in time order (a mission step first at a tie);
+        the window ends after the instant of the first command sent."""
+        self._inbox.extend(inbox)
+        stop = t_end_ns
+        while True:
+            t_mission = self.mission[0][0] if self.mission else NEVER_NS
+            t_message = self._inbox[0].t_ns if self._inbox else NEVER_NS
+            t_ns = min(t_mission, t_message)
+            if t_ns >= stop:
+                break
+            sent = len(self._out)
+            if t_mission <= t_message:
+                _, kind, fields = self.mission.pop(0)
+                self._out.append(self._command(t_ns, kind, fields))
+            else:
+                self._receive(self._inbox.popleft())
+            if any(env.kind == ETH for env in self._out[sent:]):
+                stop = min(stop, t_ns + 1)
+        self.t_ns = stop
+        out, self._out = self._out, []
+        return Step(out, stop, min(t_mission, t_message))
 
     def _command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> Envelope:
         self._seq += 1
@@ -128,6 +141,9 @@ class NetpcAgent(Participant):
         return Envelope(t_ns, ETH, ["netpc", "mbed", data])
 
     def _receive(self, env: Envelope) -> None:
+        if env.kind == INPUT:
+            self._answer(env)
+            return
         try:
             msg = schema.decode(env.payload[2])
         except schema.SchemaError as err:
@@ -144,6 +160,14 @@ class NetpcAgent(Participant):
         elif kind == "task_stats":
             self.task_stats[msg["task"]] = {k: msg[k] for k in ("releases", "max_response_us",
                                                                  "deadline_misses", "lost_releases")}
+
+    def _answer(self, env: Envelope) -> None:
+        request_id, request = env.payload
+        try:
+            answer = {"ok": True, "t_virtual_ns": env.t_ns, **self.external_input(env.t_ns, request)}
+        except (ValueError, TypeError, AttributeError) as err:  # whatever a client sends gets an answer
+            answer = {"ok": False, "error": str(err)}
+        self._out.append(Envelope(env.t_ns, REPLY, [request_id, answer]))
 
     def status(self) -> dict[str, Any]:
         latest, seen, stats = self.latest, self.last_seen_ns, self.task_stats

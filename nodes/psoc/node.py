@@ -1,9 +1,12 @@
 """The PSoC 5LP as a participant: the board's peripherals around the firmware's kernel.
 
 Each window, what the media deliver becomes hardware events at their instant (a
-CAN frame completing into the RX FIFO, the plant's sensor frame latching onto
-the input pins), then the kernel runs to the window end. What the pins drove and
-what the CAN block sent leave as the window's outbox.
+CAN frame completing into the RX FIFO), then the kernel runs to the window end.
+It stops earlier before a peripheral read of the world whose plant sample the
+board does not have (the window ends at the read's instant and asks the hub for
+the sample, which comes back as the next window's first message), and after the
+instant of a CAN send. What the pins drove and what the CAN block sent leave as
+the window's outbox.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 from network.can.node_bus import WindowCanBus
 from network.participant import Participant, run_file
-from network.window import CAN, SIGNAL, Envelope
+from network.window import CAN, SIGNAL, Envelope, Step
 from nodes.psoc.config import load_psoc_config
 from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
 from nodes.psoc.drivers.accelerometer import AccelerometerDriver
@@ -60,8 +63,8 @@ class PsocNode(Participant):
         self.kernel = k = Kernel(cfg.kernel)
         clock = lambda: k.now_ns  # noqa: E731 - the board's one notion of time
         self.wires = Wires(clock)
-        self.inputs = inputs = PlantInputs()
-        self.bus = WindowCanBus("can0", clock=clock)
+        self.inputs = inputs = PlantInputs(clock=clock)
+        self.bus = WindowCanBus("can0", clock=clock, on_send=k.stop_after_instant)
         self.can_controller = CanController(self.bus, per.can_rx_fifo, clock)
         pwms = [PwmBlock(i, self.wires, k.trace_pin, per.pwm_period_counts) for i in range(3)]
         decoders = [QuadDec(i, inputs, per.quaddec_bits) for i in range(3)]
@@ -71,9 +74,9 @@ class PsocNode(Participant):
         vin = OutputPin("psoc.gp2d02_vin", k.trace_pin)
         vin.connect(self.gp2d02.on_vin)
         # the compass answers at the address its parameters give; the driver asks at the datasheet's
-        i2c = I2cMaster({per.cmps03_address: lambda: inputs.compass_registers}, k.schedule_hardware, clock,
+        i2c = I2cMaster({per.cmps03_address: inputs.registers}, k.schedule_hardware, clock,
                         lambda: k.pend_interrupt("isr_i2c"), per.i2c_speed_hz)
-        adc = SarAdc(lambda ch: inputs.accelerometer_v[ch], clock, bits=per.adc_bits, vref_v=per.adc_vref_v,
+        adc = SarAdc(inputs.volts, clock, bits=per.adc_bits, vref_v=per.adc_vref_v,
                      conversion_ns=per.adc_conversion_ns)
         self.uart_port = UartPort(run_file(run_dir, UART_LOG) if run_dir else None, with_pty=paced_run(run_dir))
         if run_dir and self.uart_port.pty_path:
@@ -83,7 +86,7 @@ class PsocNode(Participant):
         self.firmware = Firmware(k, cfg, motors=MotorDriver(pwms, cfg.battery_v),
                                  encoders=EncoderDriver(decoders, cfg.encoder_counts_per_rev),
                                  can=CanLink(self.can_controller, clock),
-                                 gp2d02=Gp2d02Driver(vin, self.gp2d02.vout, cfg.distance.clock_half_ns),
+                                 gp2d02=Gp2d02Driver(vin, self.gp2d02.vout, cfg.distance.clock_half_ns, clock),
                                  compass=Cmps03Driver(i2c),
                                  accelerometer=AccelerometerDriver(adc, acc.zero_g_v, acc.sensitivity_v_per_g),
                                  uart=uart)
@@ -91,20 +94,24 @@ class PsocNode(Participant):
         self.ignored_messages = 0
         self.trace_file = TraceWriter(run_file(run_dir, TRACE_FILE), trace_header(cfg)) if run_dir else None
 
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> list[Envelope]:
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        k = self.kernel
         for env in inbox:
             if env.kind == CAN:
-                self.kernel.schedule_hardware(env.t_ns, self._frame_arrives(env))
-            elif env.kind == SIGNAL and env.payload[0] == "sensors":
-                self.kernel.schedule_hardware(env.t_ns, self._sensors_latch(env))
+                k.schedule_hardware(env.t_ns, self._frame_arrives(env))
+            elif env.kind == SIGNAL and env.payload[0] == "sensors" and env.t_ns == k.now_ns:
+                self.inputs.update(env.t_ns, env.payload[1])   # the sample a waiting read asked for
+                k.input_sampled(env.t_ns)
             else:
                 self.ignored_messages += 1
-        self.kernel.run_until(t_end_ns)
+        reached = k.run_until(t_end_ns)
         if self.trace_file is not None:
-            self.trace_file.write(self.kernel.trace)
-            self.kernel.trace.clear()         # the kernel appends to this same list
+            self.trace_file.write(k.trace)
+            k.trace.clear()         # the kernel appends to this same list
         pins = [Envelope(t_ns, SIGNAL, [name, value]) for t_ns, name, value in self.wires.take_changes()]
-        return pins + self.bus.take_outbox()
+        wanted = k.sample_wanted_ns
+        return Step(pins + self.bus.take_outbox(), reached, reached if wanted is not None else k.next_event_ns(),
+                    wanted)
 
     def _frame_arrives(self, env: Envelope):
         def arrive() -> None:
@@ -112,14 +119,12 @@ class PsocNode(Participant):
             self.can_controller.on_frame(self.bus.recv(timeout=0))   # the transceiver hands it over
         return arrive
 
-    def _sensors_latch(self, env: Envelope):
-        return lambda: self.inputs.update(env.t_ns, env.payload[1])
-
     def status(self) -> dict[str, Any]:
+        inputs_read = self.inputs
         return {"t_virtual_s": self.kernel.now_ns / 1e9, **self.firmware.status(),
                 "can_rx_overruns": self.can_controller.rx_overruns,
                 "gp2d02_violations": dict(self.gp2d02.violations), "uart_pty": self.uart_port.pty_path,
-                "ignored_messages": self.ignored_messages,
+                "ignored_messages": self.ignored_messages, "input_reads": inputs_read.reads, "sample_age_max_ns": inputs_read.max_age_ns,
                 "uart_bytes_dropped": self.uart_port.dropped}
 
     def close(self) -> None:

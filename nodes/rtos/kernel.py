@@ -61,7 +61,8 @@ from .ready_list import ReadyList
 from .sync import SyncCalls
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
-    NotifyGiveFromIsr, NotifyTake, Receive, Resume, Send, SendFromIsr, Suspend, Take, compute,
+    NotifyGiveFromIsr, NotifyTake, Receive, Resume, SampleInputs, Send, SendFromIsr, Suspend, Take,
+    compute,
 )
 from .trace import TraceEvent
 
@@ -110,12 +111,16 @@ class Kernel(SyncCalls):
         self._isr_stack: list[IsrRun] = []
         self._pendsv = False                       # PendSV pending: switch requested
         self._yield_pending = False                # xYieldPending
+        # the emulator's synchronisation with the world (not FreeRTOS): see sample_inputs
+        self.sampled_at_ns = -1                    # the instant the board's inputs show
+        self.sample_wanted_ns: int | None = None   # a read waits here for its sample
+        self._cut_ns = _FOREVER_NS                 # run_until ends early at this instant
         self._task_handlers = {
             Compute: self._t_compute, Take: self._t_take, Give: self._t_give,
             Delay: self._t_delay, DelayUntil: self._t_delay_until, Send: self._t_send,
             Receive: self._t_receive, Suspend: self._t_suspend, Resume: self._t_resume,
             JobEnd: self._t_job_end, NotifyGive: self._t_notify_give,
-            NotifyTake: self._t_notify_take,
+            NotifyTake: self._t_notify_take, SampleInputs: self._t_sample_inputs,
         }
         self._isr_handlers = {
             Compute: self._i_compute, GiveFromIsr: self._i_give, SendFromIsr: self._i_send,
@@ -302,15 +307,29 @@ class Kernel(SyncCalls):
         if cur.is_idle and len(self._ready[0].items) > 1 and self.config.idle_should_yield:
             self._pendsv = True           # the idle task yields to a ready P0 task
 
-    def run_until(self, t_ns: int) -> None:
-        """Process every event with time < ``t_ns``; leave ``now_ns == t_ns``."""
+    def run_until(self, t_ns: int) -> int:
+        """Process every event with time < ``t_ns``; leave ``now_ns == t_ns``. Returns ``now_ns``.
+
+        It ends earlier in two cases, and the next call carries on exactly as if it had
+        not stopped: right at a ``sample_inputs`` read whose sample the board does not
+        have (``sample_wanted_ns`` says when), and after the instant at which
+        ``stop_after_instant`` was called.
+        """
         if not self.started:
             self.start()
         if type(t_ns) is not int or t_ns < self.now_ns:
             raise ValueError(f"run_until({t_ns!r}): must be an int >= now ({self.now_ns} ns)")
+        self._cut_ns = t_ns
+        if self.sample_wanted_ns is not None:
+            self.sample_wanted_ns = None
+            self._step_task(self.current)    # the waiting read goes on before anything else
+            if self.sample_wanted_ns is not None:
+                return self.now_ns           # still no sample
         heap = self._heap
         stack = self._isr_stack
         while True:
+            if self._cut_ns < t_ns:
+                t_ns = self._cut_ns
             t_ev = self._next_tick_ns
             if heap and heap[0][0] < t_ev:
                 t_ev = heap[0][0]
@@ -338,9 +357,31 @@ class Kernel(SyncCalls):
                 self._step_isr(ctx)
             else:
                 self._step_task(ctx)
+                if self.sample_wanted_ns is not None:
+                    return self.now_ns          # nothing else happens before the read goes on
         ctx = stack[-1] if stack else self.current
         ctx.remaining -= t_ns - self.now_ns
         self.now_ns = t_ns
+        return t_ns
+
+    def stop_after_instant(self) -> None:
+        """End the current ``run_until`` once everything at this instant is done
+        (a node calls it when it sends on a shared medium: a reply may come back)."""
+        if self.now_ns + 1 < self._cut_ns:
+            self._cut_ns = self.now_ns + 1
+
+    def input_sampled(self, t_ns: int) -> None:
+        """The board's input peripherals now show the world as it was at ``t_ns``."""
+        self.sampled_at_ns = t_ns
+
+    def _t_sample_inputs(self, task: Task, call: SampleInputs) -> Any:
+        fresh = (self.sampled_at_ns == self.now_ns if call.not_before_ns is None
+                 else self.sampled_at_ns >= call.not_before_ns)
+        if fresh:
+            return None
+        self.sample_wanted_ns = self.now_ns
+        task.retry = (self._t_sample_inputs, (call,))
+        return STOP
 
     def _process_events_at(self, t_ns: int) -> None:
         """Run the hardware callbacks due at t_ns (FIFO), then pend that tick's SysTick."""

@@ -267,3 +267,22 @@ def notify_take(clear_on_exit: bool = True, timeout_ticks: int = PORT_MAX_DELAY)
 def job_end() -> JobEnd:
     """Record the end of the current job (tasks with release=None)."""
     return _JOB_END
+
+
+class SampleInputs:
+    __slots__ = ("not_before_ns",)
+
+    def __init__(self, not_before_ns: int | None) -> None:
+        self.not_before_ns = not_before_ns
+
+
+def sample_inputs(not_before_ns: int | None = None) -> SampleInputs:
+    """Not a FreeRTOS call: the emulator's synchronisation point before a peripheral
+    reads the world (a QuadDec counter, an ADC sample, an I2C device's registers).
+
+    Costs no CPU time. If the board's inputs do not show the plant at this very
+    instant (or, with ``not_before_ns``, at or after that instant: a value the sensor
+    latched then and holds), the kernel stops right here (``Kernel.sample_wanted_ns``)
+    until the node has the plant's sample, then carries on as if it had never stopped.
+    """
+    return SampleInputs(not_before_ns)

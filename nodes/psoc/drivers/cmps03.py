@@ -7,6 +7,7 @@ module's register map, reference/plant.md §4); address 0xC0/0xC1, i.e. 0x60.
 from __future__ import annotations
 
 from nodes.psoc.peripherals.i2c import ACK, I2cMaster
+from nodes.rtos import sample_inputs
 
 ADDRESS = 0x60
 BEARING_REGISTER = 2
@@ -16,8 +17,11 @@ class Cmps03Driver:
     def __init__(self, i2c: I2cMaster) -> None:
         self.i2c = i2c
 
-    def start_bearing_read(self) -> None:
-        """Start the transfer; the I2C interrupt signals its end."""
+    def start_bearing_read(self):
+        """Start the transfer (a kernel-call generator: the module answers with its
+        registers as they are when it is addressed, the plant's sample of that
+        instant); the I2C interrupt signals the transfer's end."""
+        yield sample_inputs()
         self.i2c.start_read(ADDRESS, BEARING_REGISTER, 2)
 
     def bearing_deg(self) -> float | None:

@@ -10,27 +10,34 @@ from __future__ import annotations
 from typing import Callable
 
 from nodes.psoc.peripherals.gpio import OutputPin
-from nodes.rtos import compute
+from nodes.rtos import compute, sample_inputs
 
 SENSORS = 8
 INVALID = 0xFF     # all ones: the sensor released Vout (it reset), the firmware flags it
 
 
 class Gp2d02Driver:
-    def __init__(self, vin: OutputPin, vout: Callable[[int], int], clock_half_ns: int) -> None:
+    def __init__(self, vin: OutputPin, vout: Callable[[int], int], clock_half_ns: int,
+                 clock: Callable[[], int]) -> None:
         self.vin = vin
         self.vout = vout
         self.clock_half_ns = clock_half_ns
+        self._clock = clock
+        self._started_ns = 0
 
     def start(self) -> None:
-        """Vin low: every sensor starts a measurement."""
+        """Vin low: every sensor starts a measurement (and latches its distance then)."""
         self.vin.write(0)
+        self._started_ns = self._clock()
 
     def ready(self) -> bool:
         """Vout high on every sensor: the results are ready."""
         return all(self.vout(i) for i in range(SENSORS))
 
     def read(self):
+        # the bytes clocked out are what the sensors latched at Vin low: any plant sample
+        # taken since then shows them
+        yield sample_inputs(not_before_ns=self._started_ns)
         values = [0] * SENSORS
         for _ in range(8):
             self.vin.write(1)

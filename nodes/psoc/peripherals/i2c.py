@@ -2,8 +2,10 @@
 
 A register read is START, address+W, register, repeated START, address+R, the
 data bytes, STOP: 9 bit times per byte plus the start/stop conditions at the bus
-speed. The transfer runs in hardware; at its end the I2C interrupt fires, and the
-ISR tells the waiting task. An address nobody answers is NACKed after its byte.
+speed. The device answers with its registers as they are when it is addressed (the
+start of the transfer). The transfer runs in hardware; at its end the I2C interrupt
+fires, and the ISR tells the waiting task. An address nobody answers is NACKed
+after its byte.
 """
 
 from __future__ import annotations
@@ -42,9 +44,9 @@ class I2cMaster:
             self._schedule(self._clock() + bits * self.bit_ns(), lambda: self._finish(NACK, b""))
             return
         bits = 1 + 9 + 9 + 1 + 9 + 9 * count + 1   # S, addr+W, reg, Sr, addr+R, data, P
+        regs = device()
 
         def finish() -> None:
-            regs = device()
             self._finish(ACK, bytes(regs[(register + i) % len(regs)] for i in range(count)))
         self._schedule(self._clock() + bits * self.bit_ns(), finish)
 

@@ -19,6 +19,6 @@ class QuadDec:
         self._inputs = inputs
 
     def get_counter(self) -> int:
-        raw = self._inputs.encoder_counts[self.index]
+        raw = self._inputs.counts(self.index)
         half = 1 << (self.counter_bits - 1)
         return ((raw + half) % (1 << self.counter_bits)) - half

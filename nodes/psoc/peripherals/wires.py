@@ -2,9 +2,10 @@
 
 Outputs (PWM/DIR to the H-bridges, the GP2D02 measurement start) are recorded as
 ``(t_ns, signal, value)`` changes, stamped with the virtual time they happen; the
-PSoC node hands them to the hub. Inputs arrive as the
-plant's sensor frame once per window and are latched into ``PlantInputs``,
-which the input peripherals (QuadDec, ADC, I2C, GPIO) read.
+PSoC node hands them to the hub. Inputs arrive as the plant's sensor frame, sampled
+at the instant a read asked for it, and are latched into ``PlantInputs``, which the
+input peripherals (QuadDec, ADC, I2C, GPIO) read. Each read measures how old the
+sample it uses is (``max_age_ns``: 0 when every read sees its own instant).
 """
 
 from __future__ import annotations
@@ -36,6 +37,28 @@ class PlantInputs:
     compass_registers: bytes = bytes(16)
     gp2d02_bytes: list[int] = field(default_factory=lambda: [0] * 8)
     t_ns: int = 0
+    clock: Callable[[], int] | None = None
+    max_age_ns: int = 0
+    reads: int = 0
+
+    def _read(self) -> None:
+        if self.clock is not None:
+            self.reads += 1
+            age = self.clock() - self.t_ns
+            if age > self.max_age_ns:
+                self.max_age_ns = age
+
+    def counts(self, encoder: int) -> int:
+        self._read()
+        return self.encoder_counts[encoder]
+
+    def volts(self, channel: int) -> float:
+        self._read()
+        return self.accelerometer_v[channel]
+
+    def registers(self) -> bytes:
+        self._read()
+        return self.compass_registers
 
     def update(self, t_ns: int, frame: dict[str, Any]) -> None:
         self.t_ns = t_ns

@@ -20,7 +20,7 @@ class MotorTask:
         period_s = cfg.t_m_ns / 1e9
         while True:
             yield take(sem, PORT_MAX_DELAY)
-            dphi = fw.encoders.read_increments()
+            dphi = yield from fw.encoders.read_increments()
             fw.odometry.update(dphi)
             speeds = tuple(d / period_s for d in dphi)
             stopped = st.mode == "watchdog_stop"

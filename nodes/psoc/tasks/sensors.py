@@ -21,7 +21,7 @@ class CompassTask:
 
         def body():
             st = fw.state
-            fw.compass.start_bearing_read()
+            yield from fw.compass.start_bearing_read()
             finished = yield take(i2c_done, spec.timeout_ticks)
             yield compute(spec.cost_ns)
             bearing = fw.compass.bearing_deg() if finished else None
