@@ -1,13 +1,15 @@
 """The PSoC's devices and peripherals: GP2D02 protocol, I2C, ADC, UART line format."""
 
 import copy
+import tempfile
+from pathlib import Path
 
 import pytest
 
 from network import scenario as scenarios
+from network.inline import InlineRun
 from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
 from nodes.psoc.drivers.gp2d02 import INVALID
-from nodes.psoc.node import PsocNode
 from nodes.psoc.peripherals.adc import SarAdc
 from nodes.psoc.peripherals.i2c import ACK, NACK, I2cMaster
 from nodes.psoc.peripherals.uart import Uart
@@ -76,17 +78,21 @@ def test_vtaskdelay_70_at_1_khz_can_clock_the_gp2d02_too_early(delay_ticks, brea
     71 ticks is safe wherever the start falls."""
     sc = copy.deepcopy(scenarios.load("point"))
     sc["psoc"]["tasks"]["distance"].update(delay_ticks=delay_ticks, priority=1)
-    node = PsocNode(sc, None)
-    node.kernel.run_until(3_000 * MS)
-    node.close()
+    node = _run_network(sc, 3.0)
     assert (node.gp2d02.violations.get("clocked_before_ready", 0) > 0) is breaks
     assert (node.firmware.state.range_invalid > 0) is breaks
 
 
+def _run_network(scenario, seconds, run_dir=None):
+    """The PSoC in the whole network, inline: its reads answered by the real plant."""
+    with tempfile.TemporaryDirectory() as tmp:
+        run = InlineRun(scenario, Path(run_dir or tmp), seconds)
+        run.run()
+    return run.participants["psoc"]
+
+
 def test_default_firmware_meets_the_gp2d02_protocol():
-    node = PsocNode(scenarios.load("point"), None)
-    node.kernel.run_until(2_000 * MS)
-    node.close()
+    node = _run_network(scenarios.load("point"), 2.0)
     assert node.gp2d02.violations == {}
     assert node.firmware.state.range_cycles >= 25          # ~76 ms per cycle
     assert node.firmware.state.range_invalid == 0
@@ -144,11 +150,8 @@ def test_telemetry_line_has_a_valid_checksum():
 def test_a_long_run_keeps_no_trace_in_memory_and_its_file_reads_back(tmp_path):
     from nodes.rtos.trace import read_trace
 
-    node = PsocNode(scenarios.load("point"), tmp_path)
-    for window in range(2000):
-        node.advance(window * MS, (window + 1) * MS, [])
-        assert not node.kernel.trace                     # streamed out at every window end
-    node.close()
+    node = _run_network(scenarios.load("point"), 2.0, tmp_path)
+    assert not node.kernel.trace                     # streamed out at every window end
     header, events = read_trace(tmp_path / "psoc_trace.msgpack")
     assert set(header["tasks"]) == {"kinematic", "motor", "distance", "compass", "accelerometer", "uart"}
     assert events[-1].t_ns < 2000 * MS and sum(e.kind == "tick" for e in events) == 1999

@@ -14,6 +14,7 @@ from nodes.psoc.peripherals.quaddec import QuadDec
 from nodes.psoc.peripherals.wires import PlantInputs, Wires
 from network.can import codec
 from network.can.node_bus import WindowCanBus
+from nodes.rtos.syscalls import SampleInputs
 
 
 def test_quaddec_wraps_like_a_16_bit_register_and_the_driver_unwraps():
@@ -22,7 +23,11 @@ def test_quaddec_wraps_like_a_16_bit_register_and_the_driver_unwraps():
     driver = EncoderDriver(dec, 1216)
     inputs.encoder_counts = (32_770, -5, 1216)
     assert dec[0].get_counter() == -32_766
-    dphi = driver.read_increments()
+    read = driver.read_increments()
+    assert isinstance(next(read), SampleInputs)     # the read waits for the plant's sample first
+    with pytest.raises(StopIteration) as done:
+        read.send(None)
+    dphi = done.value.value
     assert dphi == pytest.approx((10 * 2 * math.pi / 1216, 0.0, 2 * math.pi))
 
 

@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from network.errors import ConfigError
 from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
-    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, send_from_isr,
-    suspend, take, unlock,
+    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, sample_inputs,
+    send_from_isr, suspend, take, unlock,
 )
 from nodes.rtos.trace import read_trace, write_trace
 
@@ -558,3 +558,87 @@ def test_random_task_sets_account_cpu_exactly_and_respect_priorities(specs, slic
             ready = [prio[n] for n, s in state.items() if s == "ready"]
             assert len(run) == 1
             assert not ready or max(ready) <= prio[run[0]], (t, state)
+
+
+# ------------------------------------------------- synchronisation with the world
+
+def _reader_kernel(log):
+    """A reader that pends an IRQ from task code right before its read (as a driver
+    starting hardware would), a lower task, and the ISR: the order must not change
+    when the read has to wait for its sample."""
+    k = Kernel(KernelConfig(isr_entry_ns=300, isr_exit_ns=200, context_switch_ns=500))
+    k.create_interrupt("irq", 3, seq(compute(2_000)))
+
+    def reader():
+        while True:
+            yield delay(1)
+            k.pend_interrupt("irq")
+            yield sample_inputs()
+            log.append(("read", k.now_ns, k.sampled_at_ns))
+            yield compute(137_000)
+    k.create_task("reader", 2, reader)
+    k.create_task("busy", 1, seq(compute(50 * MS)))
+    return k
+
+
+def _drive(k, cuts, end_ns):
+    """Run to ``end_ns`` through the given window ends, answering every read's sample."""
+    for t_end in [*cuts, end_ns]:
+        while k.now_ns < t_end:
+            k.run_until(t_end)
+            if k.sample_wanted_ns is not None:
+                k.input_sampled(k.sample_wanted_ns)
+
+
+def test_a_read_waits_for_its_sample_and_the_schedule_is_as_if_it_had_not():
+    ref_log, log = [], []
+    ref = _reader_kernel(ref_log)
+    _drive(ref, [], 20 * MS)
+    k = _reader_kernel(log)
+    _drive(k, range(0, 20 * MS, 333_333), 20 * MS)
+    assert log == ref_log and len(log) == 19
+    assert all(t == sampled for _, t, sampled in log)        # every read sees its own instant
+    assert [tuple(e) for e in k.trace] == [tuple(e) for e in ref.trace]
+
+
+def test_run_until_returns_at_the_read_with_the_instant_it_waits_for():
+    k = _reader_kernel([])
+    reached = k.run_until(5 * MS)
+    assert k.sample_wanted_ns == reached == MS + 500     # the tick at 1 ms, then the switch to reader
+    assert k.run_until(5 * MS) == reached                  # no sample yet: still waiting
+    assert not [e for e in k.trace if e.kind == "isr_enter"]   # the IRQ pended before the read waits too
+    k.input_sampled(reached)
+    k.run_until(reached + 1)
+    assert [(e.t_ns, e.name) for e in k.trace if e.kind == "isr_enter"] == [(reached, "irq")]
+
+
+def test_a_latched_value_is_fresh_in_any_sample_taken_since():
+    k = Kernel()
+    got = []
+
+    def t():
+        yield delay(3)
+        yield sample_inputs(not_before_ns=MS)
+        got.append(k.now_ns)
+        yield suspend()
+    k.create_task("t", 1, t)
+    k.input_sampled(2 * MS)
+    k.run_until(10 * MS)
+    assert got == [3 * MS] and k.sample_wanted_ns is None
+
+
+def test_stop_after_instant_ends_the_window_once_the_instant_is_done():
+    k = Kernel()
+    seen = []
+
+    def sender():
+        yield delay(2)
+        k.stop_after_instant()        # a node's CAN send at 2 ms
+        seen.append(k.now_ns)
+        yield compute(10_000)
+        seen.append(k.now_ns)
+        yield suspend()
+    k.create_task("sender", 1, sender)
+    assert k.run_until(10 * MS) == 2 * MS + 1
+    assert seen == [2 * MS]
+    assert k.run_until(10 * MS) == 10 * MS and seen == [2 * MS, 2 * MS + 10_000]
