@@ -33,8 +33,9 @@ from typing import Callable, Iterable, Protocol
 
 from network.errors import ConfigError
 from network.media import CAN_NODES, WIRING, Media
+from network.profile import WallProfile
 from network.scenario import check_keys, require_number, section
-from network.window import NEVER_NS, REPLY, SIGNAL, Done, Envelope, Grant
+from network.window import NEVER_NS, REPLY, Done, Envelope, Grant
 
 ROLES = ("plant", "psoc", "mbed", "netpc")
 PASSIVE = "plant"                 # answers sample requests only; never sends by itself
@@ -167,12 +168,19 @@ class Conductor:
         self._edges = {without: [(p, q, d) for p, q, d in edges if without not in (p, q)]
                        for without in (None, *self.active)}
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
-        self.t_ns = 0
+        self.profile = WallProfile()
+        self._t_ns = (-1, 0)          # (round, virtual time) of the last computation
 
-    def _virtual_ns(self) -> int:
+    @property
+    def t_ns(self) -> int:
         """The run's virtual time: the instant the whole network is done with. A
         participant with nothing to do before ``a_p`` is as good as there already."""
-        earliest = self._earliest_activity()
+        if self._t_ns[0] != self.seq:
+            self._t_ns = (self.seq, self._virtual_ns())
+        return self._t_ns[1]
+
+    def _virtual_ns(self) -> int:
+        earliest = self._earliest_activity(self.media.can.next_delivery_bound_ns())
         return min(self.horizon_ns, *(max(self.clocks[p].reached_ns, earliest[p]) for p in self.active))
 
     # ------------------------------------------------------------------ rounds
@@ -183,20 +191,24 @@ class Conductor:
         limit = self.pacer.limit_ns()
         if self.config.end_ns is not None:
             limit = min(limit, self.config.end_ns)
+        t0 = time.perf_counter()
         grants = self._plan(limit)
+        t0 = self.profile.add("plan", t0)
         if not grants:
             if limit >= NEVER_NS or (limit == self.config.end_ns and self.pacer.speed is None):
                 raise ParticipantFailed("hub", f"no participant can advance at t={self.t_ns} ns "
                                         f"({self._describe()}): a conductor bug")
             return False
         dones = self.transport.exchange(grants)
+        t0 = self.profile.add("exchange", t0)
         for role in self.roles:              # fixed order: the media see one sequence
             if role in grants:
                 self._accept(role, grants[role], dones[role])
+        self.profile.add("route", t0)
         self.seq += 1
         self.horizon_ns = max(self.horizon_ns, *(g.t_end_ns for g in grants.values()))
-        self.t_ns = self._virtual_ns()
-        self.pacer.note(self.t_ns)
+        if self.pacer.speed is not None:
+            self.pacer.note(self.t_ns)
         return True
 
     def commit_ns(self) -> int:
@@ -230,10 +242,11 @@ class Conductor:
         self._sample_grant(grants)
         while True:
             bus_was = self.media.can.now_ns
-            self._advance_can(self._earliest_activity(), limit_ns)
-            earliest = self._earliest_activity()
+            self._advance_can(self._earliest_activity(self.media.can.next_delivery_bound_ns()), limit_ns)
+            bus = self.media.can.next_delivery_bound_ns()
+            earliest = self._earliest_activity(bus)
             for q in self.active:
-                self._maybe_grant(q, earliest, limit_ns, grants)
+                self._maybe_grant(q, earliest, bus, limit_ns, grants)
             # a round in which only the bus moved (a frame reached its end) plans again
             if grants or self.media.can.now_ns == bus_was:
                 break
@@ -241,11 +254,12 @@ class Conductor:
             self._final_plant_grant(grants)
         return grants
 
-    def _maybe_grant(self, q: str, earliest: dict[str, int], limit_ns: int, grants: dict[str, Grant]) -> None:
+    def _maybe_grant(self, q: str, earliest: dict[str, int], bus: int | None, limit_ns: int,
+                     grants: dict[str, Grant]) -> None:
         clock = self.clocks[q]
         if clock.sample_ns is not None:
             return                               # waits for the plant's sample
-        t_end = min(self._earliest_unknown_input(q, earliest), limit_ns)
+        t_end = min(self._earliest_unknown_input(q, earliest, bus), limit_ns)
         # an idle participant is woken only when it has something to do, or to end the run
         if t_end > clock.reached_ns and (earliest[q] < t_end or t_end == self.config.end_ns):
             grants[q] = self._grant(q, t_end)
@@ -268,10 +282,10 @@ class Conductor:
         inbox = self.media.inbox(role, t_start, t_end_ns + 1 if inclusive else t_end_ns)
         return Grant(self.seq, t_start, t_end_ns, inbox)
 
-    def _earliest_activity(self) -> dict[str, int]:
-        """a_p: the earliest instant each participant may act (and so send)."""
+    def _earliest_activity(self, bus: int | None) -> dict[str, int]:
+        """a_p: the earliest instant each participant may act (and so send); ``bus`` is
+        the CAN medium's bound on its next delivery."""
         out = {}
-        bus = self.media.can.next_delivery_bound_ns()
         for p in self.active:
             clock = self.clocks[p]
             t = clock.reached_ns if clock.sample_ns is not None else clock.lookahead_ns
@@ -294,13 +308,11 @@ class Conductor:
                     eot[q] = eot[p] + d
         return eot
 
-    def _earliest_unknown_input(self, q: str, earliest: dict[str, int]) -> int:
+    def _earliest_unknown_input(self, q: str, earliest: dict[str, int], bus: int | None) -> int:
         eot = self._earliest_send(earliest, without=q)
         t = min((eot[p] + d for p, d in self._into[q]), default=NEVER_NS)
-        if q in CAN_NODES:
-            bus = self.media.can.next_delivery_bound_ns()
-            if bus is not None and bus < t:
-                t = bus
+        if q in CAN_NODES and bus is not None and bus < t:
+            t = bus
         return t
 
     def _advance_can(self, earliest: dict[str, int], limit_ns: int) -> None:

@@ -220,6 +220,7 @@ class Hub:
         self.conductor.stop_participants()
         stats = {**self.status(), "ended_by": reason}
         (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        self.conductor.profile.write(self.run_dir / "profile" / "hub.json")
         self.log.info("%s at t=%.3f s (real-time factor %.2f)", reason, stats["t_virtual_s"],
                       stats["real_time_factor"])
         return 0

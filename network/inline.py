@@ -50,12 +50,13 @@ class InlineRun:
     """The whole network in this process: the same conductor, media and participants
     as ``axebot up``, no Zenoh and no other process, and the same files.
 
-    ``speed`` paces it like a distributed run (None: as fast as possible).
+    ``speed`` paces it like a distributed run (None: as fast as possible); ``warn`` hears,
+    once, if a paced run cannot keep up with the wall clock.
     ``participants`` maps each role to its model, to look at firmware or plant state.
     """
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path, duration_s: float | None,
-                 speed: float | None = None) -> None:
+                 speed: float | None = None, warn: Callable[[str], None] | None = None) -> None:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
         self.run_dir = run_dir
@@ -66,7 +67,7 @@ class InlineRun:
         self.participants = {p.role: p for p in built}
         self.transport = InlineTransport(built)
         end_ns = None if duration_s is None else int(round(duration_s * 1e9))
-        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns), Pacer(speed))
+        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns), Pacer(speed, warn))
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> dict[str, Any]:
         """Run to the end (or until ``should_stop()``), close every file, write

@@ -136,7 +136,8 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = InlineRun(scenario, run_dir, duration, speed).run(should_stop=stop.is_set)
+        stats = InlineRun(scenario, run_dir, duration, speed,
+                          warn=lambda msg: print(f"axebot: {msg}", file=sys.stderr)).run(should_stop=stop.is_set)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import queue
 import sys
+import time
 from typing import Callable
 
 import zenoh
@@ -24,6 +25,7 @@ from network import keys, zenoh_config
 from network.host import ParticipantHost
 from network.participant import Participant
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
+from network.profile import WallProfile
 from network.window import ProtocolError, decode_grant, encode_done
 
 POLL_S = 0.05
@@ -56,21 +58,34 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         token = session.liveliness().declare_token(keys.alive(prefix, role))  # undeclared when dropped
         log.info("ready: %s", keys.alive(prefix, role))
         t_ns = 0
+        profile = WallProfile()      # where this process's wall time goes (benchmarks/bench_network.py)
         while not stopping.is_set():
             answer_status(status_queries, status_key, participant)
+            t0 = time.perf_counter()
             try:
-                grant = decode_grant(grants.get(timeout=POLL_S))
+                data = grants.get(timeout=POLL_S)
             except queue.Empty:
                 continue
+            finally:
+                t0 = profile.add("wait", t0)
+            try:
+                grant = decode_grant(data)
             except ProtocolError as err:      # not from the hub's conductor: dropped
                 log.warning("dropped a grant: %s", err)
                 continue
+            t0 = profile.add("codec", t0)
             done = host.handle(grant)
-            done_pub.put(encode_done(done))
+            t0 = profile.add("model", t0)
+            data = encode_done(done)
+            t0 = profile.add("codec", t0)
+            done_pub.put(data)
+            profile.add("zenoh_put", t0)
+            profile.windows += 1
             t_ns = grant.t_end_ns
             if grant.stop or done.error:
                 break
         log.info("stopping at t=%d ns", t_ns)
+        profile.write(args.run_dir / "profile" / f"{role}.json")
     finally:
         host.close()
         if token is not None:

@@ -74,6 +74,18 @@ class LiveRun:
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout)
 
+    def wait_virtual(self, seconds: float, timeout: float = 180) -> float:
+        """Wait until the run's virtual time (from ``axebot status``) has moved on by
+        ``seconds``: the network's own clock, whatever the load on this machine."""
+        start = self.status()["t_virtual_s"]
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            now = self.status()["t_virtual_s"]
+            if now >= start + seconds:
+                return now
+            time.sleep(0.1)
+        raise AssertionError(f"virtual time stuck near {start} s for {timeout} s of wall time")
+
     def interrupt(self, timeout: float = 10) -> tuple[int, str, str]:
         self.proc.send_signal(signal.SIGINT)
         out, err = self.proc.communicate(timeout=timeout)

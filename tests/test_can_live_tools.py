@@ -260,7 +260,7 @@ def test_can_logger_records_the_live_bus(live, tmp_path):
     try:
         attached = wait_for(lambda: b"Connected to AxebotBus" in console.read_bytes() or proc.poll() is not None, 20)
         assert attached and proc.poll() is None, f"can.logger did not attach: {console.read_text()}"
-        time.sleep(2.0)
+        run.wait_virtual(2.0)             # 2 s of the bus, however slowly this machine runs it
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(timeout=10)
     finally:
@@ -270,7 +270,7 @@ def test_can_logger_records_the_live_bus(live, tmp_path):
     assert info["run_id"] in said and str(info["socketcand"]["port"]) in said, said
 
     msgs = list(can.LogReader(out))
-    assert len(msgs) >= 50, f"only {len(msgs)} frames in 2 s at speed 4"
+    assert len(msgs) >= 50, f"only {len(msgs)} frames in 2 virtual s"
     names = []
     for m in msgs:
         try:

@@ -13,8 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from network import scenario as scenarios
-from network.inline import run_inline
 from tests.netutil import LiveRun, axebot, running, pid_alive, port_free
 
 pytestmark = pytest.mark.slow
@@ -139,13 +137,23 @@ RUN_FILES = ("telemetry.csv", "ground_truth.csv", "can.log", "psoc_trace.msgpack
 def test_point_twice_at_speed_max_gives_identical_files_and_inline_matches(tmp_path):
     first = _run_point(tmp_path / "a")
     _run_point(tmp_path / "b")
-    run_inline(scenarios.load("point"), tmp_path / "inline", duration_s=6.0)
+    inline = axebot("up", "--inline", "--scenario", "point", "--speed", "max", "--duration", "6",
+                    "--run-dir", str(tmp_path / "inline"))
+    assert inline.returncode == 0, inline.stderr
     for name in RUN_FILES:
         a = (tmp_path / "a" / name).read_bytes()
         assert a == (tmp_path / "b" / name).read_bytes(), f"{name} differs between two runs"
         assert a == (tmp_path / "inline" / name).read_bytes(), f"{name} differs inline vs distributed"
-    assert "final error" in first.stdout
+    assert "final error" in first.stdout and "final error" in inline.stdout
     assert (tmp_path / "a" / "pose.png").stat().st_size > 10_000
+    # every message reached its receiver at its own instant: samples of each read's
+    # instant, pin changes acting at theirs, frames at their end of frame
+    for run in ("a", "inline"):
+        stats = json.loads((tmp_path / run / "hub_stats.json").read_text())
+        late = stats["delivery_lateness"]
+        assert {k: v["max_ns"] for k, v in late.items()} == dict.fromkeys(late, 0), late
+        assert late["sensor_sample"]["deliveries"] > 6 * 200 and late["actuation"]["deliveries"] > 6 * 100
+        assert 0 < stats["rounds_per_virtual_s"] < 1000           # fewer than 1 ms lock-step windows
 
 
 def test_point_json_summary_reports_converged_pose(tmp_path):
@@ -184,9 +192,9 @@ def test_a_run_driven_from_the_cli_replays_byte_identically(tmp_path):
     try:
         run.wait_running()
         assert axebot("goal", "1", "-1", "2", "--run-dir", str(run.run_dir)).returncode == 0
-        time.sleep(1.0)
+        run.wait_virtual(1.0)
         assert axebot("goal", "0.5", "0.5", "0", "--run-dir", str(run.run_dir)).returncode == 0
-        time.sleep(1.0)
+        run.wait_virtual(1.0)
         code, _, _ = run.interrupt()
         assert code == 128 + signal.SIGINT
     finally:
@@ -209,3 +217,15 @@ def test_status_answers_from_every_role_while_a_run_races_at_full_speed(tmp_path
             assert status["nodes"]["hub"]["can"]["frames"] >= 0
             seen.append(status["t_virtual_s"])
         assert seen == sorted(seen) and seen[-1] > seen[0]
+
+
+def test_a_paced_run_reports_its_lag_and_says_once_when_it_cannot_keep_up(tmp_path):
+    fast = axebot("up", "--inline", "--scenario", "point", "--speed", "400", "--duration", "1",
+                  "--run-dir", str(tmp_path / "fast"))
+    assert fast.returncode == 0, fast.stderr
+    assert fast.stderr.count("cannot keep up with --speed 400") == 1, fast.stderr
+    paced = axebot("up", "--inline", "--scenario", "idle", "--speed", "1", "--duration", "0.5",
+                   "--run-dir", str(tmp_path / "paced"))
+    assert paced.returncode == 0, paced.stderr
+    lag = json.loads((tmp_path / "paced" / "hub_stats.json").read_text())["paced_lag"]
+    assert lag["samples"] > 100 and 0 <= lag["p50_ms"] <= lag["p99_ms"] <= max(lag["max_ms"], 0.02) + 0.02

@@ -113,7 +113,7 @@ def test_malformed_or_unknown_can_frames_are_counted_and_ignored(live):
     with can.Bus(interface="axebot", channel=str(live.run_dir)) as bus:
         bus.send(can.Message(arbitration_id=0x7EE, data=b"\x01\x02", is_extended_id=False))   # unknown
         bus.send(can.Message(arbitration_id=0x100, data=b"\x01", is_extended_id=False))      # GoalPose, 1 byte
-        time.sleep(1.0)
+        live.wait_virtual(0.5)
     deadline = time.monotonic() + 20
     while _psoc(live)["can_rx_errors"] < before["can_rx_errors"] + 2 and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -112,6 +112,9 @@ class CanMedium:
             raise ValueError(f"advance({t_end_ns}) is earlier than now_ns={self.now_ns}")
         if not self._timeline_checked:
             self._check_timeline_nodes()
+        if self._quiet_until(t_end_ns):
+            self.now_ns = t_end_ns     # nothing on the wire, nothing waiting, no fault due: the bus idles
+            return []
         while self._release_outcomes(t_end_ns):
             action = self._next_action(t_end_ns)
             if action is None:
@@ -135,6 +138,11 @@ class CanMedium:
         if self._outcomes and (bound is None or self._outcomes[0][0] < bound):
             bound = self._outcomes[0][0]
         return bound
+
+    def _quiet_until(self, t_end_ns: int) -> bool:
+        return (not self._outcomes or self._outcomes[0][0] >= t_end_ns) \
+            and (not self._timeline or self._timeline[0][0] >= t_end_ns) \
+            and not any(c.queue or c.bus_off for c in self._nodes.values())
 
     def _still_undecided(self, t_ns: int) -> bool:
         """A frame pending from ``t_ns`` < now changes nothing already decided if the bus
