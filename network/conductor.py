@@ -240,6 +240,8 @@ class Conductor:
     def _plan(self, limit_ns: int) -> dict[str, Grant]:
         grants: dict[str, Grant] = {}
         self._sample_grant(grants)
+        if grants:
+            return grants        # a read waits: answer it first, the others go on with the reader
         while True:
             bus_was = self.media.can.now_ns
             self._advance_can(self._earliest_activity(self.media.can.next_delivery_bound_ns()), limit_ns)

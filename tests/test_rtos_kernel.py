@@ -642,3 +642,12 @@ def test_stop_after_instant_ends_the_window_once_the_instant_is_done():
     assert k.run_until(10 * MS) == 2 * MS + 1
     assert seen == [2 * MS]
     assert k.run_until(10 * MS) == 10 * MS and seen == [2 * MS, 2 * MS + 10_000]
+
+
+def test_next_code_skips_ticks_that_wake_nothing():
+    k = Kernel()
+    k.create_task("t", 1, seq(compute(300_000), delay(5), compute(1_000)))
+    k.run_until(1)
+    assert k.next_code_ns() == 300_000                 # the compute's end
+    k.run_until(300_001)                              # blocked until tick 5; the idle task runs
+    assert k.next_event_ns() == MS and k.next_code_ns() == 5 * MS

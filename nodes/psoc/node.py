@@ -110,8 +110,7 @@ class PsocNode(Participant):
             k.trace.clear()         # the kernel appends to this same list
         pins = [Envelope(t_ns, SIGNAL, [name, value]) for t_ns, name, value in self.wires.take_changes()]
         wanted = k.sample_wanted_ns
-        return Step(pins + self.bus.take_outbox(), reached, reached if wanted is not None else k.next_event_ns(),
-                    wanted)
+        return Step(pins + self.bus.take_outbox(), reached, k.next_code_ns(), wanted)
 
     def _frame_arrives(self, env: Envelope):
         def arrive() -> None:

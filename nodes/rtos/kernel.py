@@ -408,6 +408,31 @@ class Kernel(SyncCalls):
             t = self._heap[0][0]
         return t
 
+    def next_code_ns(self) -> int:
+        """The earliest instant at which task or ISR code can run again by itself, so the
+        firmware can act (a node's lookahead): a pending exception or switch (now), the
+        running context's compute end (the idle task's never comes), a hardware event,
+        or a tick that wakes a delayed task or slices time. Ticks that only count are
+        skipped; earlier is always safe, so stale delayed-list entries count too."""
+        stack = self._isr_stack
+        if self._pending or (self._pendsv and not stack) or self.sample_wanted_ns is not None:
+            return self.now_ns
+        ctx = stack[-1] if stack else self.current
+        t = _FOREVER_NS if ctx is None or (not stack and ctx.is_idle) else self.now_ns + ctx.remaining
+        if self._heap and self._heap[0][0] < t:
+            t = self._heap[0][0]
+        if not self.started:
+            return min(t, self.now_ns)
+        cur = self.current
+        if self._yield_pending or (self.config.time_slicing and len(self._ready[cur.priority].items) > 1):
+            wake_tick = self.tick_count + 1
+        elif self._delayed:
+            wake_tick = self._delayed[0][0]
+        else:
+            return t
+        t_tick = self._next_tick_ns + max(0, wake_tick - self.tick_count - 1) * self.tick_period_ns
+        return t_tick if t_tick < t else t
+
     # ----------------------------------------------------------- exceptions
 
     def _pend_systick(self) -> None:
