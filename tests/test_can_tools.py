@@ -115,6 +115,33 @@ def test_plugin_attaches_to_a_run_directory(server, tmp_path):
     assert isinstance(found, list)
 
 
+INVALID_FRAMES = {
+    "standard ID 0x800": dict(arbitration_id=0x800, data=b"\x01", is_extended_id=False),
+    "extended ID 0x20000000": dict(arbitration_id=0x20000000, data=b"\x01", is_extended_id=True),
+    "DLC 3, 1 byte": dict(arbitration_id=0x7, dlc=3, data=b"\x01", is_extended_id=False),
+    "9 bytes": dict(arbitration_id=0x7, data=bytes(9), is_extended_id=False),
+    "error frame": dict(arbitration_id=0x7, is_error_frame=True, is_extended_id=False),
+}
+
+
+def test_plugin_send_refuses_invalid_frames(server, tmp_path):
+    """python-can's own interfaces raise CanOperationError on a frame the controller cannot send."""
+    run_dir = write_run(tmp_path / "runs", "20260101T000000-9", server.port)
+    bus = can.Bus(interface="axebot", channel=str(run_dir))
+    try:
+        for fields in INVALID_FRAMES.values():
+            with pytest.raises(can.CanOperationError):
+                bus.send(can.Message(check=False, **fields))
+        bus.send(can.Message(arbitration_id=0x1FFFFFFF, data=bytes(8), is_extended_id=True))   # the limits pass
+        deadline, got = time.monotonic() + 10, []
+        while not got and time.monotonic() < deadline:
+            got = server.drain_tool_frames()
+            time.sleep(0.01)
+        assert [(m.arbitration_id, len(m.data)) for m in got] == [(0x1FFFFFFF, 8)]
+    finally:
+        bus.shutdown()
+
+
 def test_plugin_clear_error_without_live_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("AXEBOT_RUNS_ROOT", str(tmp_path / "runs"))

@@ -98,8 +98,7 @@ class AxebotBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Queue a frame as node "tools" at the hub's next window (RTR is not expressible)."""
-        if msg.is_remote_frame or msg.is_fd:
-            raise can.CanOperationError("axebot: only classical data frames can be sent through socketcand")
+        check_sendable(msg)
         try:
             self._inner.send(msg, timeout)
         except OSError as err:
@@ -125,6 +124,27 @@ class AxebotBus(can.BusABC):
                 if info.is_live() and "socketcand" in info.data:
                     found.append({"interface": "axebot", "channel": str(path.parent)})
         return found
+
+
+def check_sendable(msg: can.Message) -> None:
+    """Refuse, as python-can's own interfaces do, a frame a CAN controller could not send.
+
+    ``can.Message`` does not check itself unless built with ``check=True``, so without this
+    an ID of 0x800 or a DLC that disagrees with the data would reach the hub and be dropped
+    there with nothing said to the tool.
+    """
+    if msg.is_error_frame:
+        raise can.CanOperationError("axebot: error frames cannot be sent; a controller signals errors itself")
+    if msg.is_remote_frame or msg.is_fd:
+        raise can.CanOperationError("axebot: only classical data frames can be sent through socketcand")
+    limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
+    if not 0 <= msg.arbitration_id <= limit:
+        kind = "extended" if msg.is_extended_id else "standard"
+        raise can.CanOperationError(f"axebot: {kind} ID 0x{msg.arbitration_id:X} is outside 0..0x{limit:X}")
+    if len(msg.data) > 8:
+        raise can.CanOperationError(f"axebot: {len(msg.data)} data bytes; a classical CAN frame carries at most 8")
+    if msg.dlc != len(msg.data):
+        raise can.CanOperationError(f"axebot: DLC {msg.dlc} but {len(msg.data)} data bytes; they must agree")
 
 
 def _probe(host: str, port: int, run_id: str) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import re
 import selectors
 import socket
 import threading
@@ -34,6 +35,7 @@ import can
 log = logging.getLogger(__name__)
 RAWMODE_SETTLE_S = 0.05
 MAX_BUFFER = 4 * 1024 * 1024
+MAX_COMMAND = 256      # bytes; the longest real command (an extended send of 8 bytes) is ~45
 
 
 def require_loopback(host: str) -> None:
@@ -58,23 +60,45 @@ def format_frame(msg: can.Message) -> str:
     return f"< {word} {can_id} {stamp} {data} >"
 
 
+_HEX_ID = re.compile(r"[0-9A-Fa-f]{1,8}")
+_HEX_BYTE = re.compile(r"[0-9A-Fa-f]{1,2}")
+_VERB = re.compile(r"[a-z_]{1,16}")
+
+
 def parse_send(command: str) -> can.Message:
-    """``< send 123 2 de ad >`` → a can.Message (raises ValueError on bad syntax)."""
+    """``< send 123 2 de ad >`` → a can.Message.
+
+    Raises ValueError whose text never quotes the command (it goes back to the client
+    inside ``< error ... >``, where a quoted ``>`` would end the reply early).
+    """
     words = command.strip("<> \r\n\t").split()
     if len(words) < 3 or words[0] != "send":
-        raise ValueError(f"not a send command: {command!r}")
+        raise ValueError("expected: send ID DLC B0 B1 ...")
+    if not _HEX_ID.fullmatch(words[1]) or not _HEX_BYTE.fullmatch(words[2]):
+        raise ValueError("ID and DLC must be hexadecimal")
+    if not all(_HEX_BYTE.fullmatch(b) for b in words[3:]):
+        raise ValueError("data bytes must be hexadecimal, 00 to FF")
     can_id, dlc = int(words[1], 16), int(words[2], 16)
     data = bytes(int(b, 16) for b in words[3:])
     extended = len(words[1]) > 3
-    if not 0 <= dlc <= 8 or len(data) != dlc or can_id > (0x1FFFFFFF if extended else 0x7FF):
-        raise ValueError(f"bad frame in {command!r}")
+    if can_id > (0x1FFFFFFF if extended else 0x7FF):
+        raise ValueError(f"ID {can_id:X} is beyond {'0x1FFFFFFF (8 digits)' if extended else '0x7FF (3 digits)'}")
+    if not 0 <= dlc <= 8 or len(data) != dlc:
+        raise ValueError(f"DLC {dlc} with {len(data)} data bytes: need 0 to 8 and equal")
     return can.Message(arbitration_id=can_id, is_extended_id=extended, dlc=dlc, data=data, is_rx=False)
+
+
+def _printable_ascii(raw: bytes) -> str | None:
+    """The command as text, or None if it holds anything but printable ASCII and blanks."""
+    if any(b > 0x7E or (b < 0x20 and b not in b"\t\r\n") for b in raw):
+        return None
+    return raw.decode("ascii")
 
 
 @dataclass
 class _Client:
     sock: socket.socket
-    inbuf: str = ""
+    inbuf: bytearray = field(default_factory=bytearray)
     out: bytearray = field(default_factory=bytearray)
     raw: bool = False
     opened: bool = False
@@ -199,7 +223,7 @@ class SocketcandServer:
                     except BlockingIOError:
                         pass
                 else:
-                    self._service(key.fileobj, mask)
+                    self._service_guarded(key.fileobj, mask)
             self._release_settled()
             self._update_interest()
 
@@ -221,6 +245,16 @@ class SocketcandServer:
             self._clients[sock.fileno()] = client
         self._sel.register(sock, selectors.EVENT_READ | selectors.EVENT_WRITE, "client")
 
+    def _service_guarded(self, sock: socket.socket, mask: int) -> None:
+        """One client's fault (a bug its input found) drops that client, never the thread."""
+        try:
+            self._service(sock, mask)
+        except Exception:
+            log.exception("socketcand: client dropped after an internal error")
+            client = self._clients.get(sock.fileno())
+            if client is not None:
+                self._drop(client)
+
     def _service(self, sock: socket.socket, mask: int) -> None:
         client = self._clients.get(sock.fileno())
         if client is None:
@@ -236,25 +270,39 @@ class SocketcandServer:
                 self._drop(client)
                 return
             if data:
-                self._handle_input(client, data.decode("ascii", "replace"))
+                self._handle_input(client, data)
         if mask & selectors.EVENT_WRITE:
             self._flush(client)
 
-    def _handle_input(self, client: _Client, text: str) -> None:
-        client.inbuf += text
+    def _handle_input(self, client: _Client, data: bytes) -> None:
+        """Split the byte stream into ``< ... >`` commands; bytes outside them are ignored."""
+        buf = client.inbuf
+        buf += data
         while True:
-            start, end = client.inbuf.find("<"), client.inbuf.find(">")
-            if start == -1 or end == -1:
-                client.inbuf = client.inbuf[start:] if start != -1 and len(client.inbuf) < 4096 else ""
+            start = buf.find(b"<")
+            if start == -1:
+                buf.clear()
                 return
-            if end < start:
-                client.inbuf = client.inbuf[start:]
-                continue
-            command, client.inbuf = client.inbuf[start:end + 1], client.inbuf[end + 1:]
-            reply = self._command(client, command)
+            end = buf.find(b">", start)
+            if end == -1:
+                del buf[:start]
+                if len(buf) > MAX_COMMAND:
+                    buf.clear()       # an opening '<' that never closes: drop it
+                    self._reply(client, "< error command too long >")
+                return
+            raw = bytes(buf[start:end + 1])
+            del buf[:end + 1]
+            if len(raw) > MAX_COMMAND:
+                reply = "< error command too long >"
+            else:
+                text = _printable_ascii(raw)
+                reply = self._command(client, text) if text is not None else "< error command is not printable ASCII >"
             if reply:
-                with self._lock:
-                    client.out += reply.encode("ascii")
+                self._reply(client, reply)
+
+    def _reply(self, client: _Client, reply: str) -> None:
+        with self._lock:
+            client.out += reply.encode("ascii")
 
     def _command(self, client: _Client, command: str) -> str | None:
         words = command.strip("<> ").split()
@@ -263,7 +311,7 @@ class SocketcandServer:
             if len(words) == 2 and words[1] == self.channel:
                 client.opened = True
                 return "< ok >"
-            return f"< error unknown bus, this endpoint serves {self.channel} >"
+            return f"< error unknown bus, this endpoint serves {self.channel} >"   # our own name, ASCII
         if verb == "rawmode" and client.opened:
             with self._lock:
                 client.raw = True
@@ -279,7 +327,8 @@ class SocketcandServer:
             return None
         if verb == "echo":
             return "< echo >"
-        return f"< error command {verb or '?'} not supported (rawmode only) >"
+        shown = verb if _VERB.fullmatch(verb) else "?"     # never echo a '>' or a non-ASCII byte
+        return f"< error command {shown} not supported (rawmode only) >"
 
     def _release_settled(self) -> None:
         now = time.monotonic()
