@@ -13,6 +13,8 @@ import sys
 
 from network.errors import UserError
 
+INTERNAL_ERROR_EXIT = 70    # EX_SOFTWARE (sysexits.h)
+
 # module path of each tool, in the order `axebot --help` lists them
 TOOL_MODULES = (
     "network.launcher",      # up
@@ -49,6 +51,13 @@ def main(argv: list[str] | None = None) -> int:
         # the reader of our output went away (`axebot ... | head`): not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as err:
+        # the last net: a bug must still end in one line, not a traceback
+        if os.environ.get("AXEBOT_DEBUG"):
+            raise
+        print(f"axebot {args.command}: internal error {type(err).__name__}: {err} "
+              "(AXEBOT_DEBUG=1 shows the traceback; please report it)", file=sys.stderr)
+        return INTERNAL_ERROR_EXIT
 
 
 if __name__ == "__main__":

@@ -68,17 +68,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
     """The scenario of ``run_dir`` with its logged inputs as mission steps, and its end time."""
-    try:
-        scenario = json.loads((run_dir / "scenario.json").read_text())
-        stats = json.loads((run_dir / "hub_stats.json").read_text())
-    except FileNotFoundError as err:
-        raise UserError(f"{run_dir}: not a finished run ({Path(err.filename).name} missing)") from None
-    inputs = run_dir / "inputs.jsonl"
-    steps = [json.loads(line) for line in inputs.read_text().splitlines()] if inputs.exists() else []
+    scenario = runs.read_json_object(run_dir / "scenario.json", "scenario")
+    stats = runs.read_json_object(run_dir / "hub_stats.json", "hub statistics")
+    end_s = stats.get("t_virtual_s")
+    if isinstance(end_s, bool) or not isinstance(end_s, (int, float)) or not end_s > 0:
+        raise UserError(f"{run_dir / 'hub_stats.json'}: t_virtual_s must be a positive number of seconds")
+    steps = runs.read_inputs(run_dir / runs.INPUTS_FILE)
+    if not isinstance(scenario.get("mission", []), list):
+        raise UserError(f"{run_dir / 'scenario.json'}: mission must be a list of steps")
     scenario["mission"] = list(scenario.get("mission", [])) + [
         {"at_s": step["t_ns"] / 1e9, "goal": list(step["goal"])} for step in steps]
     scenario["replay_of"] = str(run_dir)
-    return scenario, float(stats["t_virtual_s"])
+    return scenario, float(end_s)
 
 
 def run_replay(args: argparse.Namespace) -> int:

@@ -20,6 +20,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from network import runs
+
 POSE_KEYS = ("x_m", "y_m", "theta_rad")
 ODO_KEYS = ("odom_x_m", "odom_y_m", "odom_theta_rad")
 DEFAULT_TRANSIENT_S = 10.0
@@ -38,9 +40,8 @@ def last_command(scenario: dict[str, Any], inputs_path: Path) -> tuple[str, dict
             command = ("goal", dict(zip(POSE_KEYS, step["goal"])))
         elif "trajectory" in step:
             command = ("trajectory", dict(step["trajectory"]))
-    if inputs_path.exists():
-        for line in inputs_path.read_text().splitlines():
-            command = ("goal", dict(zip(POSE_KEYS, json.loads(line)["goal"])))
+    for step in runs.read_inputs(inputs_path):
+        command = ("goal", dict(zip(POSE_KEYS, step["goal"])))
     return command
 
 

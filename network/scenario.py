@@ -67,6 +67,10 @@ def _load_with_includes(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         raw = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file; a scenario is TOML (UTF-8)") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: {err}") from None
     return _merge_includes(raw, path.parent, seen + (path,))
@@ -76,6 +80,9 @@ def _merge_includes(raw: dict[str, Any], base_dir: Path, seen: tuple[Path, ...])
     includes = raw.pop("include", [])
     if isinstance(includes, str):
         includes = [includes]
+    if not isinstance(includes, list) or not all(isinstance(inc, str) for inc in includes):
+        raise ConfigError(f"include = {includes!r}: give a file name or a list of file names, "
+                          'e.g. include = ["base/plant.toml"]')
     merged: dict[str, Any] = {}
     for inc in includes:
         path = (base_dir / inc).resolve()

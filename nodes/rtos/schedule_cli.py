@@ -82,12 +82,14 @@ def _ms(us: float | None) -> str:
 def run(args: argparse.Namespace) -> int:
     from nodes.rtos import KernelError
     from nodes.rtos.analysis import analyse
-    from nodes.rtos.taskset import analyse_taskset, default_duration_ns, load_taskset, run_taskset
+    from nodes.rtos.taskset import analyse_taskset, check_workload, default_duration_ns, load_taskset, run_taskset
 
     window = parse_window(args.window)
     taskset = load_taskset(args.taskset)
+    run_ns = duration_ns(args.duration, default_duration_ns(taskset))
+    check_workload(taskset, run_ns)
     try:
-        header, events = run_taskset(taskset, duration_ns(args.duration, default_duration_ns(taskset)))
+        header, events = run_taskset(taskset, run_ns)
     except KernelError as err:
         raise UserError(f"{args.taskset}: the task set broke a kernel rule: {err}") from None
     report = schedule_report(analyse(header, events), analyse_taskset(taskset))

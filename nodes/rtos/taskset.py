@@ -54,6 +54,12 @@ TASK_KEYS = ("name", "priority", "period_ms", "wcet_us", "body", "offset_ms", "d
 TIMER_NVIC_PRIORITY = 5  # at configMAX_SYSCALL_INTERRUPT_PRIORITY: may call FromISR APIs
 DEFAULT_DURATION_NS = NS_PER_S
 MAX_DEFAULT_DURATION_NS = 60 * NS_PER_S
+# A timer period below 1 µs cannot be served: a Cortex-M3 interrupt's entry and exit alone
+# take 22 cycles (0.46 µs at 48 MHz), before the ISR gives its semaphore.
+MIN_PERIOD_MS = 0.001
+# Timer releases plus ticks one `axebot schedule` emulates: the kernel runs ~100 000 per
+# wall second here, so this keeps a run under about 20 s.
+MAX_RELEASES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -118,7 +124,11 @@ def load_taskset(path: str | Path) -> TaskSet:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file; a task set is TOML (UTF-8)") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: {err}") from None
     return parse_taskset(data, str(path))
 
@@ -184,7 +194,11 @@ def _parse_task(entry: Any, where: str, tick_hz: int) -> TaskSpec:
     for key in ("period_ms", "wcet_us"):
         if key not in entry:
             raise ConfigError(f"{where}: a periodic task needs both period_ms and wcet_us (missing {key})")
-    period_ns = _ns(entry, "period_ms", NS_PER_MS, where, minimum=1e-6)
+    period_ms = require_number(entry["period_ms"], f"{where}.period_ms")
+    if period_ms < MIN_PERIOD_MS:
+        raise ConfigError(f"{where}.period_ms: {period_ms!r} ms is below the shortest timer period, "
+                          f"{MIN_PERIOD_MS} ms (interrupt entry and exit alone take 0.46 µs on a Cortex-M3 at 48 MHz)")
+    period_ns = round(period_ms * NS_PER_MS)
     wcet_ns = _ns(entry, "wcet_us", NS_PER_US, where, minimum=0)
     if common["deadline_ns"] is None:
         common["deadline_ns"] = period_ns
@@ -270,6 +284,17 @@ def default_duration_ns(taskset: TaskSet) -> int:
     hyper = hyperperiod_ns(taskset) or 0
     offset = max(t.offset_ns for t in taskset.tasks)
     return min(max(DEFAULT_DURATION_NS, offset + 2 * hyper), MAX_DEFAULT_DURATION_NS)
+
+
+def check_workload(taskset: TaskSet, duration_ns: int) -> None:
+    """Refuse a run whose timer releases and ticks exceed :data:`MAX_RELEASES`, before it starts."""
+    periodic = sum(duration_ns // t.period_ns for t in taskset.tasks if t.period_ns)
+    ticks = duration_ns // taskset.tick_ns
+    if periodic + ticks > MAX_RELEASES:
+        raise ConfigError(
+            f"{duration_ns / NS_PER_S:g} s of this task set is {periodic + ticks:,} timer releases and ticks, "
+            f"over the limit of {MAX_RELEASES:,} (about 20 s of emulation): give a shorter --duration, "
+            "longer period_ms or a lower tick_hz")
 
 
 # --------------------------------------------------------------------------- RTA model

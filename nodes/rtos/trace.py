@@ -86,9 +86,53 @@ def write_trace(path: str | Path, header: dict[str, Any], events: Iterable[Trace
 
 
 def read_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent]]:
+    """The header and records of a trace file; a truncated tail is left out silently
+    (use :func:`scan_trace` to hear about it). Raises ValueError if it is not a trace."""
+    header, events, _tail = scan_trace(path)
+    return header, events
+
+
+def scan_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent], str | None]:
+    """Header, records and a note on a truncated tail (None if the file ends cleanly).
+
+    A trace cut by a crash mid-record keeps every whole record before the cut; a record
+    that is not ``[t_ns, kind, name, arg]`` with a non-negative integer time, or one
+    earlier than its predecessor, makes the file unreadable (ValueError saying which).
+    """
     with open(path, "rb") as src:
+        size = src.seek(0, 2)
+        src.seek(0)
         unpacker = msgpack.Unpacker(src, raw=False, strict_map_key=False)
-        header = next(unpacker)
-        if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
-            raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
-        return header, [TraceEvent(*rec) for rec in unpacker]
+        try:
+            header = next(unpacker, None)
+            if header is None:
+                raise ValueError("empty file, not an AxeBot RTOS trace" if size == 0 else
+                                 "truncated inside its header")
+            if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
+                raise ValueError(f"not an AxeBot RTOS trace ({TRACE_FORMAT})")
+            events: list[TraceEvent] = []
+            good_end = unpacker.tell()
+            for index, rec in enumerate(unpacker):
+                events.append(_checked_event(index, rec, events[-1].t_ns if events else 0))
+                good_end = unpacker.tell()
+        except (msgpack.UnpackException, TypeError) as err:     # TypeError: an unhashable map key
+            raise ValueError(f"not msgpack ({type(err).__name__})") from None
+    tail = None
+    if good_end < size:
+        last = f", the last at {events[-1].t_ns / 1e6:.3f} ms" if events else ""
+        tail = f"truncated: {size - good_end} trailing bytes ignored after {len(events)} whole records{last}"
+    return header, events, tail
+
+
+def _checked_event(index: int, rec: Any, previous_t_ns: int) -> TraceEvent:
+    if not isinstance(rec, (list, tuple)) or not 3 <= len(rec) <= 4:
+        raise ValueError(f"record {index}: expected [t_ns, kind, name, arg], got {type(rec).__name__}")
+    t_ns, kind, name = rec[0], rec[1], rec[2]
+    if isinstance(t_ns, bool) or not isinstance(t_ns, int) or t_ns < 0:
+        raise ValueError(f"record {index}: time must be a non-negative integer of ns, got {type(t_ns).__name__}")
+    if not isinstance(kind, str) or not isinstance(name, str):
+        raise ValueError(f"record {index}: kind and name must be strings")
+    if t_ns < previous_t_ns:
+        raise ValueError(f"record {index} at {t_ns} ns is earlier than the record before it "
+                         f"({previous_t_ns} ns): records must be in time order")
+    return TraceEvent(*rec)

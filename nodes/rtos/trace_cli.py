@@ -9,6 +9,7 @@ lands next to the trace (``psoc_trace.json`` / ``.vcd`` / ``.png``) unless
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -54,13 +55,16 @@ def trace_path(run_arg: str) -> Path:
 
 
 def load(run_arg: str) -> tuple[Path, dict[str, Any], list]:
-    from nodes.rtos.trace import read_trace
+    """The trace of ``run_arg``; a truncated tail is reported on stderr and left out."""
+    from nodes.rtos.trace import scan_trace
 
     path = trace_path(run_arg)
     try:
-        header, events = read_trace(path)
-    except (ValueError, TypeError, EOFError) as err:
+        header, events, tail = scan_trace(path)
+    except (ValueError, OSError) as err:
         raise UserError(f"{path}: cannot read the trace ({err})") from None
+    if tail is not None:
+        print(f"axebot trace: warning: {path}: {tail}; exporting what precedes", file=sys.stderr)
     return path, header, events
 
 
@@ -86,5 +90,8 @@ def run(args: argparse.Namespace) -> int:
         export(args.format, output, header, events, window)
     except OSError as err:
         raise UserError(f"{output}: cannot write ({err.strerror})") from None
+    except (KeyError, TypeError, ValueError) as err:
+        raise UserError(f"{path}: the trace's header or records do not fit the {args.format} export "
+                        f"({type(err).__name__}: {err})") from None
     print(output)
     return 0

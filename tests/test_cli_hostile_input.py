@@ -1,0 +1,163 @@
+"""Item 8 of issue 10: broken files given to the CLI end in one clear line on stderr and a
+non-zero exit (or a warning where the data is partly usable), never a traceback or a hang.
+
+Every case runs the real CLI (``network.cli.main``, or the installed entry point in a
+subprocess) on real files written here.
+"""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import msgpack
+import pytest
+
+from network import cli, scenario as scenarios
+from nodes.rtos.trace import TraceEvent, write_trace
+
+REPO = Path(__file__).resolve().parents[1]
+HEADER = {"kernel": {"tick_hz": 1000}, "tasks": {"a": {"priority": 1, "period_ns": None}}}
+EVENTS = [TraceEvent(0, "task_create", "a", 1), TraceEvent(10, "task_state", "a", "running"),
+          TraceEvent(20, "task_state", "a", "blocked"), TraceEvent(30, "pin", "psoc.led", 1)]
+
+
+def run_cli(capsys, *argv) -> tuple[int, str]:
+    code = cli.main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "internal error" not in err, err
+    return code, err
+
+
+def one_line_error(capsys, *argv, match: str) -> None:
+    code, err = run_cli(capsys, *argv)
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and match in err, err
+
+
+def test_trace_empty_file(tmp_path, capsys):
+    path = tmp_path / "psoc_trace.msgpack"
+    path.write_bytes(b"")
+    for fmt in ("vcd", "perfetto", "png"):
+        one_line_error(capsys, "trace", path, "--format", fmt, match="empty file")
+
+
+def test_trace_cut_inside_its_header(tmp_path, capsys):
+    write_trace(tmp_path / "t.msgpack", HEADER, EVENTS)
+    cut = tmp_path / "cut.msgpack"
+    cut.write_bytes((tmp_path / "t.msgpack").read_bytes()[:5])
+    one_line_error(capsys, "trace", cut, "--format", "vcd", match="truncated inside its header")
+
+
+def test_trace_truncated_exports_what_precedes_with_a_warning(tmp_path, capsys):
+    write_trace(tmp_path / "t.msgpack", HEADER, EVENTS)
+    cut = tmp_path / "cut.msgpack"
+    cut.write_bytes((tmp_path / "t.msgpack").read_bytes()[:-3])
+    out = tmp_path / "cut.vcd"
+    code, err = run_cli(capsys, "trace", cut, "--format", "vcd", "--output", out)
+    assert code == 0 and "warning" in err and "truncated" in err and "3 whole records" in err, err
+    assert "psoc.led" not in out.read_text() and "running" in out.read_text()
+
+
+def test_trace_out_of_order_records(tmp_path, capsys):
+    path = tmp_path / "t.msgpack"
+    write_trace(path, HEADER, [EVENTS[0], EVENTS[2], EVENTS[1]])
+    for fmt in ("vcd", "perfetto"):
+        one_line_error(capsys, "trace", path, "--format", fmt, match="time order")
+
+
+@pytest.mark.parametrize("record", [("0", "task_create", "a", 1), (True, "tick", "tick", 1),
+                                    (-5, "tick", "tick", 1), (0, 7, "a"), "just a string", (0,)])
+def test_trace_malformed_record(tmp_path, capsys, record):
+    path = tmp_path / "t.msgpack"
+    path.write_bytes(msgpack.packb({"format": "axebot-rtos-trace/1", **HEADER}) + msgpack.packb(record))
+    one_line_error(capsys, "trace", path, "--format", "vcd", match="record 0")
+
+
+def test_trace_not_msgpack(tmp_path, capsys):
+    path = tmp_path / "t.msgpack"
+    path.write_bytes(b"\xc1" * 10)
+    one_line_error(capsys, "trace", path, "--format", "vcd", match="cannot read the trace")
+
+
+def finished_run(tmp_path: Path) -> Path:
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "scenario.json").write_text(json.dumps(scenarios.load("idle")))
+    (run_dir / "hub_stats.json").write_text(json.dumps({"t_virtual_s": 1.0}))
+    return run_dir
+
+
+def test_replay_corrupt_scenario_json(tmp_path, capsys):
+    run_dir = finished_run(tmp_path)
+    (run_dir / "scenario.json").write_text('{"run": ')
+    one_line_error(capsys, "replay", run_dir, match="unreadable scenario")
+    (run_dir / "scenario.json").write_bytes(b"\xff\xfe\x00")
+    one_line_error(capsys, "replay", run_dir, match="unreadable scenario")
+    (run_dir / "scenario.json").write_text("[1, 2]")
+    one_line_error(capsys, "replay", run_dir, match="expected a JSON object")
+
+
+def test_replay_corrupt_hub_stats(tmp_path, capsys):
+    run_dir = finished_run(tmp_path)
+    (run_dir / "hub_stats.json").write_text('{"t_virtual_s": "soon"}')
+    one_line_error(capsys, "replay", run_dir, match="t_virtual_s")
+
+
+@pytest.mark.parametrize("line, match", [
+    ('{"t_ns": 5, "cmd": "goal"}', "goal must be"),
+    ('{"t_ns": 5, "goal": [1, 2]}', "goal must be"),
+    ('{"t_ns": "5", "goal": [0, 0, 0]}', "t_ns"),
+    ('{"t_ns": 5, "goal": [0, 0, 0]', "not JSON"),
+    ('[5]', "expected a JSON object"),
+])
+def test_replay_bad_inputs_line(tmp_path, capsys, line, match):
+    run_dir = finished_run(tmp_path)
+    (run_dir / "inputs.jsonl").write_text('{"t_ns": 1, "cmd": "goal", "goal": [0.1, 0.1, 0.0]}\n' + line + "\n")
+    one_line_error(capsys, "replay", run_dir, match=f"line 2: {match}")
+
+
+def test_up_scenario_binary_file(tmp_path, capsys):
+    path = tmp_path / "bin.toml"
+    path.write_bytes(bytes(range(256)) * 8)
+    one_line_error(capsys, "up", "--scenario", path, "--speed", "max", "--duration", "1", match="not a text file")
+
+
+@pytest.mark.parametrize("include", ["42", "[42]", "{a = 1}", '["idle.toml", true]'])
+def test_up_scenario_include_not_names(tmp_path, capsys, include):
+    path = tmp_path / "s.toml"
+    path.write_text(f"include = {include}\n")
+    one_line_error(capsys, "up", "--scenario", path, "--speed", "max", "--duration", "1", match="include =")
+
+
+def test_schedule_period_far_too_short_is_refused_at_once(tmp_path, capsys):
+    path = tmp_path / "ts.toml"
+    path.write_text('[[task]]\nname = "t"\npriority = 1\nperiod_ms = 0.000001\nwcet_us = 0\n')
+    t0 = time.monotonic()
+    one_line_error(capsys, "schedule", path, match="below the shortest timer period, 0.001 ms")
+    assert time.monotonic() - t0 < 5
+
+
+def test_schedule_workload_bound(tmp_path, capsys):
+    path = tmp_path / "ts.toml"
+    path.write_text('[[task]]\nname = "t"\npriority = 1\nperiod_ms = 0.001\nwcet_us = 0\n')
+    t0 = time.monotonic()
+    one_line_error(capsys, "schedule", path, "--duration", "60", match="over the limit of 2,000,000")
+    assert time.monotonic() - t0 < 5
+
+
+def test_schedule_binary_file(tmp_path, capsys):
+    path = tmp_path / "ts.toml"
+    path.write_bytes(b"\x80\x81\xff" * 100)
+    one_line_error(capsys, "schedule", path, match="not a text file")
+
+
+def test_installed_entry_point_says_one_line(tmp_path):
+    """The same through the console script a user runs, in its own process."""
+    path = tmp_path / "bin.toml"
+    path.write_bytes(b"\xff" * 1000)
+    axebot = Path(sys.executable).with_name("axebot")
+    proc = subprocess.run([str(axebot), "up", "--scenario", str(path), "--duration", "1"], capture_output=True,
+                          text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not a text file" in proc.stderr, proc.stderr
