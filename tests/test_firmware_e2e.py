@@ -9,6 +9,7 @@ import time
 import can
 import pytest
 
+from network.can import codec
 from nodes.rtos.trace import read_trace
 from tests.netutil import axebot, running
 
@@ -121,6 +122,22 @@ def test_malformed_or_unknown_can_frames_are_counted_and_ignored(live):
     assert after["can_rx_errors"] == before["can_rx_errors"] + 2
     assert after["mode"] == before["mode"] == "idle"
     assert live.status()["nodes"]["psoc"]["kinematic_iterations"] > before["kinematic_iterations"]
+
+
+def test_a_tool_goal_outside_the_limits_is_rejected_and_shown_in_status(live):
+    """Cross-process: a python-can tool's GoalPose (32.767, 32.767, 32.767) never moves the robot."""
+    before = _psoc(live)
+    wild = codec.encode("GoalPose", {"x": 32.767, "y": 32.767, "theta": 32.767})
+    with can.Bus(interface="axebot", channel=str(live.run_dir)) as bus:
+        bus.send(wild)
+        deadline = time.monotonic() + 20
+        while _psoc(live)["rejected_commands"].get("GoalPose", 0) == before["rejected_commands"].get("GoalPose", 0) \
+                and time.monotonic() < deadline:
+            time.sleep(0.2)
+    after = _psoc(live)
+    assert after["rejected_commands"]["GoalPose"] == before["rejected_commands"].get("GoalPose", 0) + 1
+    assert "psoc.limits.goal_x_m" in after["last_rejection"]
+    assert after["mode"] == before["mode"] and after["goal"] == before["goal"]
 
 
 def test_the_can_watchdog_stops_the_motors_when_the_mbed_goes_silent(live):

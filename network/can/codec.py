@@ -57,3 +57,9 @@ def signal_range(message_name: str, signal_name: str) -> tuple[float, float]:
     """The physical range a signal can carry, from the DBC's [min|max]."""
     sig = database().get_message_by_name(message_name).get_signal_by_name(signal_name)
     return float(sig.minimum), float(sig.maximum)
+
+
+@lru_cache(maxsize=None)
+def frames_sent_by(node: str) -> frozenset[str]:
+    """Names of the frames the DBC lists ``node`` (``"MBED"``, ``"PSOC"``) as sender of."""
+    return frozenset(m.name for m in database().messages if node in m.senders)

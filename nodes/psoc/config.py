@@ -12,9 +12,10 @@ from typing import Any
 
 from network.errors import ConfigError
 from network.scenario import check_keys, require_number, section, value_of
+from nodes.psoc.control.safety import RANGE_KEYS, SafetyLimits
 from nodes.rtos import KernelConfig
 
-PSOC_TABLES = ("kernel", "control", "tasks", "isr", "peripherals")
+PSOC_TABLES = ("kernel", "control", "tasks", "isr", "peripherals", "limits")
 KERNEL_KEYS = tuple(KernelConfig.__dataclass_fields__)
 CONTROL_KEYS = ("t_c_ms", "t_m_ms", "kp", "ki", "wheel_kp", "wheel_ki", "wheel_limit_radps",
                 "wheel_radius_m", "wheel_base_m", "encoder_counts_per_rev", "battery_v", "can_watchdog_ms")
@@ -105,6 +106,7 @@ class PsocConfig:
     isr_nvic_priority: int
     isr_cost_ns: int
     peripherals: Peripherals
+    limits: SafetyLimits
 
     @property
     def tick_period_ns(self) -> int:
@@ -153,6 +155,40 @@ def sensor_interface(scenario: dict[str, Any], table: str, key: str, default: in
     return int(require_number(value_of(entry, where), where, minimum=0, integer=True))
 
 
+def plant_constant(scenario: dict[str, Any], table: str, key: str, default: float) -> float:
+    """A datasheet figure of a part the firmware drives, read where the part is described."""
+    where = f"plant.{table}.{key}"
+    entry = section(scenario, "plant").get(table, {}).get(key, default)
+    return float(require_number(value_of(entry, where), where, minimum=0))
+
+
+def load_limits(scenario: dict[str, Any], control: dict[str, Any]) -> SafetyLimits:
+    """``[psoc.limits]``: the command envelope; the build's own gains must lie inside it."""
+    table = section(scenario, "psoc").get("limits", {})
+    check_keys(table, RANGE_KEYS + ("governor_v_per_radps", "governor_margin_radps"), "psoc.limits")
+    ranges = {}
+    for key in RANGE_KEYS:
+        where = f"psoc.limits.{key}"
+        pair = table.get(key)
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise ConfigError(f"{where}: expected [lowest, highest]")
+        low, high = (float(require_number(v, where)) for v in pair)
+        if low > high:
+            raise ConfigError(f"{where}: lowest {low:g} is above highest {high:g}")
+        ranges[key] = (low, high)
+    for key, gains in control.items():
+        low, high = ranges[key]
+        if not all(low <= g <= high for g in gains):
+            raise ConfigError(f"psoc.control.{key} = {list(gains)}: outside psoc.limits.{key} = [{low:g}, {high:g}]")
+    back_emf = (plant_constant(scenario, "motor", "torque_constant", 5.45e-3)
+                * plant_constant(scenario, "gearhead", "ratio", 19.0))
+    governor = float(require_number(table.get("governor_v_per_radps", 1.6), "psoc.limits.governor_v_per_radps",
+                                    minimum=0))
+    margin = float(require_number(table.get("governor_margin_radps", 1.0), "psoc.limits.governor_margin_radps",
+                                  minimum=0))
+    return SafetyLimits(ranges, back_emf, governor, margin)
+
+
 def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     psoc = section(scenario, "psoc")
     check_keys(psoc, PSOC_TABLES, "psoc")
@@ -177,10 +213,12 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     d, cp, ac, ua = rows["distance"], rows["compass"], rows["accelerometer"], rows["uart"]
     isr = _Table(psoc.get("isr", {}), "psoc.isr", ISR_KEYS)
     per = _Table(psoc.get("peripherals", {}), "psoc.peripherals", PERIPHERAL_KEYS)
+    kp, ki = c.vec3("kp", 3.0), c.vec3("ki", 0.002)
+    wheel_kp, wheel_ki = float(c.num("wheel_kp", 0.239, minimum=0)), float(c.num("wheel_ki", 0.051, minimum=0))
+    limits = load_limits(scenario, {"kp": kp, "ki": ki, "wheel_kp": (wheel_kp,), "wheel_ki": (wheel_ki,)})
     return PsocConfig(
         kernel=kernel, t_c_ns=t_c_ns, t_m_ns=t_m_ns,
-        kp=c.vec3("kp", 3.0), ki=c.vec3("ki", 0.002),
-        wheel_kp=float(c.num("wheel_kp", 0.239, minimum=0)), wheel_ki=float(c.num("wheel_ki", 0.051, minimum=0)),
+        kp=kp, ki=ki, wheel_kp=wheel_kp, wheel_ki=wheel_ki,
         wheel_limit_radps=float(c.num("wheel_limit_radps", 45.0, minimum=0.1)),
         wheel_radius_m=float(c.num("wheel_radius_m", 0.025, minimum=0.001)),
         wheel_base_m=float(c.num("wheel_base_m", 0.080, minimum=0.001)),
@@ -213,4 +251,5 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
             gp2d02_min_phase_ns=sensor_interface(scenario, "gp2d02", "clock_min_ns", 100_000),
             gp2d02_reset_high_ns=sensor_interface(scenario, "gp2d02", "reset_gap_ns", 1_600_000),
             cmps03_address=sensor_interface(scenario, "cmps03", "i2c_address", 0x60)),
+        limits=limits,
     )

@@ -130,6 +130,7 @@ class Firmware:
         st = self.state
         x, y, theta = self.odometry.pose
         return {"mode": st.mode, "stop_reason": st.stop_reason, "goal": st.goal,
+                "rejected_commands": dict(st.rejected_commands), "last_rejection": st.last_rejection,
                 "reference": st.reference,
                 "odometry": {"x_m": x, "y_m": y, "theta_rad": theta},
                 "wheel_setpoints_radps": st.wheel_setpoints_radps, "wheel_speeds_radps": st.wheel_speeds_radps,

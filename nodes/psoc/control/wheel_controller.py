@@ -23,12 +23,16 @@ class WheelPI:
     def reset(self) -> None:
         self.integral = 0.0
 
-    def update(self, setpoint: float, measured: float) -> float:
+    def update(self, setpoint: float, measured: float, low: float | None = None, high: float | None = None) -> float:
+        """One T_M sample; the output is clamped to ``[low, high]`` (default ±limit), and the
+        integral does not grow while it is clamped, whoever set the bound."""
+        low = -self.limit if low is None else low
+        high = self.limit if high is None else high
         error = setpoint - measured
         candidate = self.integral + error
         output = self.kp * error + self.ki * candidate
-        if abs(output) <= self.limit:
+        if low <= output <= high:
             self.integral = candidate          # conditional integration: no wind-up
         else:
-            output = max(-self.limit, min(self.limit, output))
+            output = max(low, min(high, output))
         return output

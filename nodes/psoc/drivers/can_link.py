@@ -1,7 +1,9 @@
 """The firmware's CAN driver: DBC frames in and out of the CAN block.
 
-Frames the DBC does not describe, or that do not decode, are counted and
-ignored; they never reach a task.
+Frames the DBC does not describe, that do not decode, or that the mbed does not send
+(the DBC's senders) are counted and ignored; they never reach a task, and only a valid
+frame from the mbed feeds the CAN watchdog (``last_mbed_rx_ns``), so a tool babbling an
+unknown ID cannot keep a robot whose gateway is gone running.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from network.can import codec
 from nodes.psoc.peripherals.can_controller import CanController
 
 log = logging.getLogger(__name__)
+MBED = "MBED"      # the gateway's node name in the DBC
 
 
 class CanLink:
@@ -20,22 +23,25 @@ class CanLink:
         self.controller = controller
         self._clock = clock
         self.rx_errors = 0
+        self.last_mbed_rx_ns: int | None = None   # the CAN watchdog's clock
+        self._from_mbed = codec.frames_sent_by(MBED)
 
     def poll(self) -> list[tuple[str, dict[str, Any]]]:
-        """Every frame waiting in the RX FIFO, decoded."""
+        """Every valid frame from the mbed waiting in the RX FIFO, decoded."""
         frames = []
-        while (msg := self.controller.receive()) is not None:
+        while (entry := self.controller.receive()) is not None:
+            t_ns, msg = entry
             try:
-                frames.append(codec.decode(msg))
+                name, signals = codec.decode(msg)
+                if name not in self._from_mbed:
+                    raise codec.FrameError(f"0x{msg.arbitration_id:03X}: {name} is not a frame the mbed sends")
             except codec.FrameError as err:
                 self.rx_errors += 1
                 log.warning("t=%d ns: ignored CAN frame: %s", self._clock(), err)
+                continue
+            self.last_mbed_rx_ns = t_ns
+            frames.append((name, signals))
         return frames
-
-    @property
-    def last_rx_ns(self) -> int | None:
-        """When the controller last received a frame (the CAN watchdog's clock)."""
-        return self.controller.last_rx_ns
 
     def send(self, name: str, signals: dict[str, Any]) -> None:
         self.controller.send(codec.encode(name, signals, timestamp=self._clock() / 1e9))

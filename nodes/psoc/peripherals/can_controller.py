@@ -17,7 +17,7 @@ class CanController:
         self._bus = bus
         self._clock = clock
         self.last_rx_ns: int | None = None
-        self.rx_fifo: deque[can.Message] = deque()
+        self.rx_fifo: deque[tuple[int, can.Message]] = deque()   # (end-of-frame instant, frame)
         self.rx_fifo_depth = rx_fifo_depth
         self.rx_overruns = 0
         self.tx_frames = 0
@@ -30,9 +30,10 @@ class CanController:
         if len(self.rx_fifo) >= self.rx_fifo_depth:
             self.rx_overruns += 1
         else:
-            self.rx_fifo.append(msg)
+            self.rx_fifo.append((self.last_rx_ns, msg))
 
-    def receive(self) -> can.Message | None:
+    def receive(self) -> tuple[int, can.Message] | None:
+        """The oldest frame in the FIFO with the instant it was received, or None."""
         return self.rx_fifo.popleft() if self.rx_fifo else None
 
     def send(self, msg: can.Message) -> None:

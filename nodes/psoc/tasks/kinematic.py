@@ -10,6 +10,7 @@ odometry, wheel speeds and health.
 
 from __future__ import annotations
 
+import logging
 import math
 
 from nodes.psoc.control.kinematic_controller import KinematicPI
@@ -17,6 +18,7 @@ from nodes.psoc.control.kinematics import wheel_setpoints
 from nodes.psoc.tasks.shared import Trajectory
 from nodes.rtos import PORT_MAX_DELAY, compute, take
 
+log = logging.getLogger(__name__)
 MODES = {"idle": 0, "point": 1, "trajectory": 2, "watchdog_stop": 3}
 
 
@@ -51,7 +53,10 @@ class KinematicTask:
     def _commands(self, now: int) -> None:
         st = self.fw.state
         for name, s in self.fw.can.poll():
-            if name == "GoalPose":
+            reason = self.fw.cfg.limits.violation(name, s)
+            if reason is not None:
+                self._reject(now, name, reason)
+            elif name == "GoalPose":
                 self._enter("point")
                 st.goal = (s["x"], s["y"], s["theta"])
             elif name == "TrajectoryCircle":
@@ -67,6 +72,14 @@ class KinematicTask:
                 for wheel in self.fw.wheel_pi:
                     wheel.kp, wheel.ki = s["wheel_kp"], s["wheel_ki"]
 
+    def _reject(self, now: int, name: str, reason: str) -> None:
+        """A command outside ``[psoc.limits]``: counted, logged, and the last safe one kept."""
+        st = self.fw.state
+        st.rejected_commands[name] = st.rejected_commands.get(name, 0) + 1
+        st.last_rejection = f"t={now / 1e6:.0f} ms: {reason}"
+        log.warning("t=%d ns: rejected %s: %s", now, name, reason)
+        self.fw.kernel.mark("command_rejected", name)
+
     def _enter(self, mode: str) -> None:
         st = self.fw.state
         if st.mode != mode:
@@ -75,9 +88,9 @@ class KinematicTask:
         st.stop_reason = None
 
     def _watchdog(self, now: int) -> None:
-        """No frame from the mbed for ``can_watchdog_ms``: stop, and say why."""
+        """No valid frame from the mbed for ``can_watchdog_ms``: stop, and say why."""
         st, link = self.fw.state, self.fw.can
-        last = link.last_rx_ns if link.last_rx_ns is not None else 0
+        last = link.last_mbed_rx_ns if link.last_mbed_rx_ns is not None else 0
         if st.mode != "watchdog_stop" and now - last > self.fw.cfg.can_watchdog_ns:
             st.mode = "watchdog_stop"
             st.stop_reason = f"no CAN frame from the mbed for {(now - last) / 1e6:.0f} ms"

@@ -55,6 +55,8 @@ class Trajectory:
 class SharedState:
     mode: str = "idle"                      # idle | point | trajectory | watchdog_stop
     stop_reason: str | None = None
+    rejected_commands: dict[str, int] = field(default_factory=dict)   # frame name -> count (psoc.limits)
+    last_rejection: str | None = None
     goal: Vec3 = (0.0, 0.0, 0.0)
     trajectory: Trajectory | None = None
     reference: Vec3 | None = None

@@ -1,0 +1,176 @@
+"""The PSoC firmware as a safety-minded firmware (issue 10, item 4), at the firmware level.
+
+Each test runs the whole network inline (plant, PSoC, mbed, NetPC through the hub's media,
+as ``network/inline.py`` does) and plays a CAN tool: frames enter the bus as node "tools"
+at a window start, exactly where the hub puts frames from socketcand clients. The outcome
+is read from the firmware's state and from the plant's ground truth.
+"""
+
+import copy
+import csv
+
+import can
+import pytest
+
+from network import scenario as scenarios
+from network.can import codec
+from network.conductor import Conductor, ConductorConfig, Pacer
+from network.errors import ConfigError
+from network.host import InlineTransport
+from network.inline import build_participants
+from network.media import Media
+from nodes.psoc.config import load_psoc_config
+
+MS = 1_000_000
+WHEELS = ("wheel1_radps", "wheel2_radps", "wheel3_radps")
+
+
+class Bench:
+    """The inline network with a tool on the bus and a probe before every window."""
+
+    def __init__(self, scenario, run_dir, tool_frames=None):
+        self.participants = build_participants(scenario, run_dir)
+        self.transport = InlineTransport(self.participants)
+        self.media = Media(scenario, 1)
+        self.firmware = self.participants[1].firmware
+        self.run_dir = run_dir
+        self.tool_frames = tool_frames or (lambda t_ns: [])
+        self.modes: list[tuple[int, str]] = []
+
+    def _before_window(self, t_ns):
+        self.media.submit_tool_frames(t_ns, self.tool_frames(t_ns))
+        mode = self.firmware.state.mode
+        if not self.modes or self.modes[-1][1] != mode:
+            self.modes.append((t_ns, mode))
+
+    def run(self, duration_ms):
+        conductor = Conductor(self.transport, self.media, ConductorConfig(MS, duration_ms * MS), Pacer(None))
+        conductor.before_window.append(self._before_window)
+        conductor.run()
+        self.transport.close()
+        return self
+
+    def first(self, mode):
+        return next(t for t, m in self.modes if m == mode)
+
+    def truth(self):
+        with open(self.run_dir / "ground_truth.csv") as f:
+            return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def every(period_ms, make, start_ms=0):
+    return lambda t_ns: [make()] if t_ns >= start_ms * MS and (t_ns // MS) % period_ms == 0 else []
+
+
+def point(goal=(1.0, 1.0, 0.0), **psoc_limits):
+    sc = copy.deepcopy(scenarios.load("point"))
+    sc["mission"] = [{"at_s": 0.1, "goal": list(goal)}]
+    sc["psoc"]["limits"].update(psoc_limits)
+    return sc
+
+
+def raw(can_id, data):
+    return can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
+
+
+def max_wheel_speed(rows):
+    return max(abs(r[k]) for r in rows for k in WHEELS)
+
+
+@pytest.mark.parametrize("frame", [lambda: raw(0x7FF, b"\x01"),                     # the DBC does not know it
+                                   lambda: codec.encode("PsocStatus", {"mode": 1, "watchdog_tripped": 0,
+                                                                       "heartbeat": 1, "deadline_misses": 0,
+                                                                       "can_rx_errors": 0, "can_rx_overruns": 0})])
+def test_only_valid_frames_from_the_mbed_feed_the_watchdog(tmp_path, frame):
+    """The issue's case: mbed unplugged at 1 s, a tool sends a frame every 50 ms; the watchdog
+    must still trip within can_watchdog_ms (200) + one T_C (50) of the mbed's last frame."""
+    sc = point()
+    sc["can"]["faults"] = {"unplug": [{"node": "mbed", "at_ms": 1000}]}
+    bench = Bench(sc, tmp_path, every(50, frame)).run(2000)
+    tripped = bench.first("watchdog_stop")
+    assert 1000 * MS < tripped <= 1250 * MS, bench.modes
+    assert bench.firmware.can.rx_errors >= 15           # each tool frame counted and ignored
+    assert "no CAN frame from the mbed" in bench.firmware.status()["stop_reason"]
+
+
+def test_a_goal_outside_the_arena_is_rejected_and_the_last_safe_goal_kept(tmp_path):
+    """GoalPose (32.767, 32.767, 32.767) from a tool drove the robot through the walls."""
+    wild = codec.encode("GoalPose", {"x": 32.767, "y": 32.767, "theta": 32.767})
+    bench = Bench(point(), tmp_path, lambda t: [wild] if t == 1000 * MS else []).run(6000)
+    status = bench.firmware.status()
+    assert status["goal"] == pytest.approx((1.0, 1.0, 0.0)) and status["mode"] == "point"
+    assert status["rejected_commands"] == {"GoalPose": 1}
+    assert "GoalPose.x = 32.767 outside [-2.7, 2.7] (psoc.limits.goal_x_m)" in status["last_rejection"]
+    final = bench.truth()[-1]
+    assert (final["x_m"], final["y_m"]) == pytest.approx((1.0, 1.0), abs=0.05)
+
+
+def test_a_trajectory_beyond_the_limits_is_rejected(tmp_path):
+    circle = codec.encode("TrajectoryCircle", {"radius": 10.0, "omega": 0.2, "theta": 1.5708})
+    bench = Bench(point(), tmp_path, lambda t: [circle] if t == 500 * MS else []).run(1000)
+    assert bench.firmware.state.mode == "point" and bench.firmware.state.trajectory is None
+    assert bench.firmware.state.rejected_commands == {"TrajectoryCircle": 1}
+
+
+def test_gains_beyond_the_limits_are_rejected(tmp_path):
+    """SetGains with every byte 0xFF (kp 65.535 ...) put a wheel at 57.7 rad/s."""
+    bench = Bench(point(), tmp_path, lambda t: [raw(0x40, b"\xff" * 8)] if t == 300 * MS else []).run(3000)
+    fw = bench.firmware
+    assert fw.state.rejected_commands == {"SetGains": 1}
+    assert fw.kinematic.pi.kp == (3.0,) * 3 and [(w.kp, w.ki) for w in fw.wheel_pi] == [(0.239, 0.051)] * 3
+    assert max_wheel_speed(bench.truth()) <= fw.cfg.wheel_limit_radps
+
+
+WILD_GAINS = {"kp": 65.535, "ki": 6.5535, "wheel_kp": 6.5535, "wheel_ki": 6.5535}
+WIDE_LIMITS = {"kp": [0, 70], "ki": [0, 7], "wheel_kp": [0, 7], "wheel_ki": [0, 7]}
+
+
+@pytest.mark.parametrize("name, goal", [("point", (2.0, 3.0, 4.0)), ("point", (-2.0, 2.0, -3.0)), ("circle", None)])
+def test_the_wheel_speed_limit_holds_whatever_the_gains(tmp_path, name, goal):
+    """Limits opened wide so the largest gains a frame can carry are accepted: the
+    governor alone keeps every wheel within wheel_limit_radps (60 rad/s without it)."""
+    sc = copy.deepcopy(scenarios.load(name))
+    if goal is not None:
+        sc["mission"] = [{"at_s": 0.1, "goal": list(goal)}]
+    sc["psoc"]["limits"].update(WIDE_LIMITS)
+    sc["mission"].append({"at_s": 0.2, "gains": WILD_GAINS})
+    bench = Bench(sc, tmp_path).run(6000)
+    assert [(w.kp, w.ki) for w in bench.firmware.wheel_pi] == [pytest.approx((6.5535, 6.5535))] * 3
+    assert max_wheel_speed(bench.truth()) <= bench.firmware.cfg.wheel_limit_radps
+
+
+def test_after_stop_the_wheels_come_to_rest(tmp_path):
+    """With gains that make the wheel loop oscillate, Stop used to leave the wheels at ~4.5 rad/s."""
+    sc = point(goal=(2.0, 3.0, 4.0), **WIDE_LIMITS)
+    sc["mission"] += [{"at_s": 0.2, "gains": WILD_GAINS}, {"at_s": 3.0, "stop": True}]
+    bench = Bench(sc, tmp_path).run(6000)
+    assert bench.firmware.state.mode == "idle"
+    after = [r for r in bench.truth() if r["t_ns"] >= 4000 * MS]
+    assert after and max_wheel_speed(after) < 0.05
+    assert max(abs(r["u_mps"]) + abs(r["v_mps"]) for r in after) < 0.005
+
+
+def test_scenario_gains_outside_the_limits_are_refused():
+    sc = point()
+    sc["psoc"]["control"]["wheel_kp"] = 2.0
+    with pytest.raises(ConfigError, match=r"psoc.control.wheel_kp = \[2.0\]: outside psoc.limits.wheel_kp"):
+        load_psoc_config(sc)
+    sc = point()
+    del sc["psoc"]["limits"]["goal_x_m"]
+    with pytest.raises(ConfigError, match="psoc.limits.goal_x_m: expected"):
+        load_psoc_config(sc)
+    sc = point(kp=[5, 1])
+    with pytest.raises(ConfigError, match="lowest 5 is above highest 1"):
+        load_psoc_config(sc)
+
+
+def test_voltage_window_leaves_braking_free_and_closes_at_the_target():
+    from nodes.psoc.control.safety import voltage_window
+
+    limits = load_psoc_config(point()).limits
+    target = 45.0 - limits.governor_margin_radps
+    low, high = voltage_window(target, target, 45.0, limits, 7.2)     # steady at the target: back-EMF only
+    assert (low, high) == (-7.2, pytest.approx(limits.back_emf_v_per_radps * target))
+    low, high = voltage_window(-30.0, -20.0, 45.0, limits, 7.2)       # speeding up backwards: 45 rad/s 1.5 T_M ahead
+    assert high == 7.2 and low == pytest.approx(-(limits.back_emf_v_per_radps * 45 - limits.governor_v_per_radps * 1))
+    assert voltage_window(10.0, 10.0, 45.0, limits, 7.2) == (-7.2, 7.2)   # far below: the whole battery
