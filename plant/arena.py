@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 Segment = tuple[float, float, float, float]
+OVERLAP_TOLERANCE_M = 1e-12    # what a push-out's rounding leaves is no contact
 
 
 def segments_of(polygons) -> tuple[Segment, ...]:
@@ -48,10 +49,24 @@ class Arena:
 
     def clearance(self, x: float, y: float) -> float:
         """Distance (m) from the point to the nearest wall segment."""
-        best = math.inf
+        return min((math.hypot(dx, dy) for dx, dy in self._offsets(x, y)), default=math.inf)
+
+    def overlaps(self, x: float, y: float, radius: float) -> list[tuple[float, float, float]]:
+        """Every wall closer than ``radius`` to (x, y): ``(n_x, n_y, depth)`` with n the unit
+        normal from the wall's nearest point to the point and depth = radius − distance."""
+        out = []
+        for dx, dy in self._offsets(x, y):
+            distance = math.hypot(dx, dy)
+            if radius - distance > OVERLAP_TOLERANCE_M:
+                if distance == 0.0:
+                    continue                  # centre exactly on a wall: no direction to push
+                out.append((dx / distance, dy / distance, radius - distance))
+        return out
+
+    def _offsets(self, x: float, y: float):
+        """(x, y) minus its nearest point on each segment."""
         for x1, y1, x2, y2 in self.segments:
             ex, ey = x2 - x1, y2 - y1
             length2 = ex * ex + ey * ey
             s = 0.0 if length2 == 0.0 else max(0.0, min(1.0, ((x - x1) * ex + (y - y1) * ey) / length2))
-            best = min(best, math.hypot(x - x1 - s * ex, y - y1 - s * ey))
-        return best
+            yield x - x1 - s * ex, y - y1 - s * ey

@@ -16,6 +16,7 @@ from network.errors import ConfigError
 from plant import kinematics
 from plant.arena import Arena
 from plant.body import RigidBody, reflected_inertia, translational_mass, yaw_inertia_total
+from plant.contact import resolve_wall_contacts
 from plant.encoder import count_of, counts_per_wheel_turn
 from plant.motor import Drive
 from plant.noise import streams
@@ -69,6 +70,7 @@ class Plant:
         self._floor = params.floor
         rng_gp, rng_cmps, rng_acc = streams(seed, 3)
         self.arena = Arena(params.arena.walls)
+        self.wall_contacts = 0                 # contact resolutions so far (plant/contact.py)
         self.gp2d02 = Gp2d02Bank(params.gp2d02, params.body.rim_radius, rng_gp)
         self.compass = Compass(params.cmps03, rng_cmps)
         self.accel = Accelerometer(params.accelerometer, rng_acc)
@@ -174,6 +176,9 @@ class Plant:
         b = self.body
         u, v, w = b.u, b.v, b.omega
         su, sv, dth, f0 = b.step(h_ns, self._forces)
+        arena = self.params.arena
+        self.wall_contacts += resolve_wall_contacts(b, self.arena, self.params.body.rim_radius,
+                                                    arena.restitution, arena.wall_friction, arena.rest_speed)
         du, dv, dw = (f0[0] + b.mass * w * v) / b.m_t, (f0[1] - b.mass * w * u) / b.m_t, f0[2] / b.j_t
         self.accel.update(h_ns, *sensed_acceleration(du, dv, dw, u, v, w, *self._mount))
         r, ldth, phi = self.radius, self.l * dth, self._phi
@@ -283,4 +288,5 @@ class Plant:
         out["cmps03_bearing_decideg"] = self.compass.bearing_decideg
         out["accel_x_mps2"], out["accel_y_mps2"] = self.accel.ax, self.accel.ay
         out["wall_clearance_m"] = self.arena.clearance(x, y) - self.params.body.rim_radius
+        out["wall_contacts"] = self.wall_contacts
         return out

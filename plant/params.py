@@ -91,6 +91,9 @@ class Encoder:
 @dataclass(frozen=True)
 class Arena:
     walls: tuple = _list("polygons")
+    restitution: float = _num(0.0, 1.0)        # wall contact: normal speed kept after an impact, as a fraction
+    wall_friction: float = _num()              # wall contact: Coulomb coefficient, bumper on wall
+    rest_speed: float = _num()                 # wall contact: normal speed (m/s) below which it is inelastic
 
 
 @dataclass(frozen=True)

@@ -174,3 +174,14 @@ def test_voltage_window_leaves_braking_free_and_closes_at_the_target():
     low, high = voltage_window(-30.0, -20.0, 45.0, limits, 7.2)       # speeding up backwards: 45 rad/s 1.5 T_M ahead
     assert high == 7.2 and low == pytest.approx(-(limits.back_emf_v_per_radps * 45 - limits.governor_v_per_radps * 1))
     assert voltage_window(10.0, 10.0, 45.0, limits, 7.2) == (-7.2, 7.2)   # far below: the whole battery
+
+
+def test_with_the_limits_opened_the_walls_still_stop_the_robot(tmp_path):
+    """The issue's wild GoalPose accepted (limits opened): the arena's walls hold the body."""
+    wide = {"goal_x_m": [-40, 40], "goal_y_m": [-40, 40], "goal_theta_rad": [-40, 40]}
+    wild = codec.encode("GoalPose", {"x": 32.767, "y": 32.767, "theta": 32.767})
+    bench = Bench(point(**wide), tmp_path, lambda t: [wild] if t == 500 * MS else []).run(8000)
+    assert bench.firmware.state.goal == pytest.approx((32.767,) * 3)
+    rows, rim = bench.truth(), 0.09
+    assert max(r["x_m"] for r in rows) <= 3.0 - rim + 1e-9 and max(r["y_m"] for r in rows) <= 3.5 - rim + 1e-9
+    assert max(r["x_m"] for r in rows) > 2.9                    # it did reach the wall
