@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 
 from network import keys, runs, scenario as scenarios, zenoh_config
-from network.errors import UserError
+from network.errors import ConfigError, UserError
 from network.hub import parse_speed
 
 ROLE_MODULES = {
@@ -85,8 +85,7 @@ def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
 def run_replay(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     scenario, duration = replay_scenario(args.run)
-    from network.inline import check_scenario
-    check_scenario(scenario)
+    check_scenario_at_the_edge(scenario)
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
     return Network(run_dir, run_id, scenario, speed, duration).run(json_summary=args.json)
@@ -117,9 +116,31 @@ def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:
     scenario = scenarios.load(name)
     if seed is not None:
         scenario.setdefault("run", {})["seed"] = seed
-    from network.inline import check_scenario
-    check_scenario(scenario)
+    check_scenario_at_the_edge(scenario)
     return scenario
+
+
+def check_scenario_at_the_edge(scenario: dict[str, Any]) -> None:
+    """Every model built once (``check_scenario``), its refusal as one ConfigError line.
+
+    The mission is checked first: the NetPC is built last, and a failure after the other
+    nodes opened their CAN buses would add python-can's shutdown warnings to the line.
+    The models' own ValueErrors (a seed < 0, a CAN tx_order) are worded for a user.
+    """
+    from network.inline import check_scenario
+    from nodes.netpc.agent import parse_mission
+
+    name = scenario.get("name", "scenario")
+    try:
+        parse_mission(scenario)
+        check_scenario(scenario)
+    except UserError:
+        raise
+    except ValueError as err:
+        raise ConfigError(f"{name}: {err}") from None
+    except OverflowError as err:
+        raise ConfigError(f"{name}: a number is too large for the models ({err}); "
+                          "check the values you changed") from None
 
 
 def prepare_run_dir(run_dir: Path, scenario: dict[str, Any]) -> Path:

@@ -131,6 +131,26 @@ def test_up_scenario_include_not_names(tmp_path, capsys, include):
     one_line_error(capsys, "up", "--scenario", path, "--speed", "max", "--duration", "1", match="include =")
 
 
+@pytest.mark.parametrize("body, match", [
+    ("[run]\nseed = -1", "seed -1: must be a non-negative integer"),
+    ("[psoc]\nlimits = 3", "[psoc.limits] must be a table"),
+    ("[psoc]\nkernel = 3", "[psoc.kernel] must be a table"),
+    ("[psoc.tasks]\nkinematic = 3", "[psoc.tasks.kinematic] must be a table"),
+    ("mission = 5", "mission: expected an array of tables"),
+    ("mission = [3]", "mission[0]: expected a table"),
+    ('[[mission]]\ngoal = "x"', "mission[0].goal"),
+    ("[can.tx_order]\npsoc = 3", "tx_order 3"),
+    ("[psoc.tasks.kinematic]\ncost_us = 1e300", "above the maximum"),
+    ("[psoc.kernel]\nsram_bytes = 1180591620717411303424", "too large for the models"),
+])
+def test_up_scenario_wrong_shapes_are_one_line(tmp_path, capsys, body, match):
+    """The NetPC is built last: a mission error must not add python-can's warnings about
+    the buses the other nodes opened."""
+    path = tmp_path / "s.toml"
+    path.write_text(f'include = ["point.toml"]\n{body}\n')
+    one_line_error(capsys, "up", "--scenario", path, "--speed", "max", "--duration", "1", match=match)
+
+
 def test_schedule_period_far_too_short_is_refused_at_once(tmp_path, capsys):
     path = tmp_path / "ts.toml"
     path.write_text('[[task]]\nname = "t"\npriority = 1\nperiod_ms = 0.000001\nwcet_us = 0\n')
@@ -161,3 +181,39 @@ def test_installed_entry_point_says_one_line(tmp_path):
     proc = subprocess.run([str(axebot), "up", "--scenario", str(path), "--duration", "1"], capture_output=True,
                           text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not a text file" in proc.stderr, proc.stderr
+
+
+# ---- fuzz: whatever the bytes, the readers raise only their one-line errors ------------
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+from network.errors import ConfigError  # noqa: E402
+from nodes.rtos.trace import scan_trace  # noqa: E402
+
+GOOD_TRACE = msgpack.packb({"format": "axebot-rtos-trace/1", **HEADER}) + b"".join(
+    msgpack.packb(tuple(ev)) for ev in EVENTS)
+FUZZ = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@FUZZ
+@given(cut=st.integers(0, len(GOOD_TRACE)), noise=st.binary(max_size=64), at=st.integers(0, len(GOOD_TRACE)))
+def test_fuzz_trace_reader_raises_only_value_errors(tmp_path, cut, noise, at):
+    data = GOOD_TRACE[:at] + noise + GOOD_TRACE[at:cut] if at < cut else GOOD_TRACE[:cut] + noise
+    path = tmp_path / "t.msgpack"
+    path.write_bytes(data)
+    try:
+        header, events, _tail = scan_trace(path)
+    except ValueError:
+        return
+    assert isinstance(header, dict) and all(isinstance(ev.t_ns, int) for ev in events)
+
+
+@FUZZ
+@given(text=st.text(alphabet=st.sampled_from(list('[]{}=".,\n 0123456789abcinludeotmsx\x00\xff')), max_size=80))
+def test_fuzz_scenario_loader_raises_only_config_errors(tmp_path, text):
+    path = tmp_path / "s.toml"
+    path.write_text(text, errors="surrogateescape")
+    try:
+        scenarios.load(path)
+    except ConfigError:
+        pass

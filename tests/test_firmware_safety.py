@@ -185,3 +185,31 @@ def test_with_the_limits_opened_the_walls_still_stop_the_robot(tmp_path):
     rows, rim = bench.truth(), 0.09
     assert max(r["x_m"] for r in rows) <= 3.0 - rim + 1e-9 and max(r["y_m"] for r in rows) <= 3.5 - rim + 1e-9
     assert max(r["x_m"] for r in rows) > 2.9                    # it did reach the wall
+
+
+def test_random_frames_with_the_robots_ids_never_upset_the_firmware(tmp_path):
+    """A seeded stream of 1 500 frames with the DBC's IDs (and their neighbours), random
+    lengths and payloads, from a tool during a point run: the firmware takes only what is
+    within its limits, counts the rest, and the robot stays inside the arena."""
+    import random
+
+    rng = random.Random(10)
+    ids = [m.frame_id for m in codec.database().messages]
+    ids += [i + 1 for i in ids] + [0x7FF, 0x000]
+
+    def frames(t_ns):
+        if (t_ns // MS) % 2:
+            return []
+        size = rng.randint(0, 8)
+        return [raw(rng.choice(ids), rng.randbytes(size))]
+
+    bench = Bench(point(), tmp_path, frames).run(3000)
+    fw, limits = bench.firmware, bench.firmware.cfg.limits
+    assert fw.can.rx_errors > 100 and sum(fw.state.rejected_commands.values()) > 10
+    for signal, key in (("x", "goal_x_m"), ("y", "goal_y_m"), ("theta", "goal_theta_rad")):
+        low, high = limits.ranges[key]
+        assert low <= fw.state.goal[("x", "y", "theta").index(signal)] <= high
+    assert fw.kinematic.iterations >= 55
+    rows = bench.truth()
+    assert all(-3.0 < r["x_m"] < 3.0 and -2.5 < r["y_m"] < 3.5 for r in rows)
+    assert max_wheel_speed(rows) <= fw.cfg.wheel_limit_radps

@@ -70,8 +70,9 @@ def test_rotation_step_time_constant_and_steady_state():
 
 
 def test_translation_steady_state_matches_force_balance():
-    """Duties (0, d, −d) drive along body +y: 2 sin60° τ_w/R = B v + C at steady state."""
-    section = base_section()
+    """Duties (0, d, −d) drive along body +y: 2 sin60° τ_w/R = B v + C at steady state
+    (in an open floor: 6 s at 0.93 m/s would meet the base arena's wall)."""
+    section = with_values(base_section(), arena__walls=[])
     p = read(section)
     m, g, w, fl = p.motor, p.gearhead, p.wheel, p.floor
     r, n, r_loop = w.radius, g.ratio, m.resistance + 2 * p.bridge.on_resistance

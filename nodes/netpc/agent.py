@@ -33,8 +33,13 @@ def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, str, dict[str, An
     ``trajectory = {radius_m, omega_radps, theta_rad}`` (the §6.2 circle), ``stop = true``
     or ``gains = {kp, ki, wheel_kp, wheel_ki}`` (K_P = kp·I, K_I = ki·I and the wheel PI)."""
     steps = []
-    for i, step in enumerate(scenario.get("mission", [])):
+    mission = scenario.get("mission", [])
+    if not isinstance(mission, list):
+        raise ConfigError("mission: expected an array of tables ([[mission]] steps)")
+    for i, step in enumerate(mission):
         where = f"mission[{i}]"
+        if not isinstance(step, dict):
+            raise ConfigError(f"{where}: expected a table (at_s and one of goal, trajectory, stop, gains)")
         check_keys(step, MISSION_KEYS, where)
         at_ns = int(round(require_number(step.get("at_s", 0.0), f"{where}.at_s", minimum=0) * 1e9))
         kinds = [k for k in ("goal", "trajectory", "stop", "gains") if k in step]

@@ -29,6 +29,7 @@ TASK_EXTRA_KEYS = {
     "uart": ("period_ms",),
 }
 FIRMWARE_TASKS = tuple(TASK_EXTRA_KEYS)
+MAX_SETTING = 1e9      # no PSoC setting is larger (µs: 17 min); keeps every ns figure a 64-bit integer
 ISR_KEYS = ("nvic_priority", "cost_us")
 PERIPHERAL_KEYS = ("quaddec_bits", "can_rx_fifo", "pwm_period_counts", "adc_bits", "adc_vref_v",
                    "adc_conversion_us", "i2c_speed_hz", "uart_baud", "uart_tx_buffer_bytes")
@@ -125,6 +126,7 @@ class _Table:
         self.table, self.where = table, where
 
     def num(self, key: str, default: Any, **kw: Any) -> float:
+        kw.setdefault("maximum", MAX_SETTING)
         return require_number(self.table.get(key, default), f"{self.where}.{key}", **kw)
 
     def int(self, key: str, default: Any, **kw: Any) -> int:
@@ -162,9 +164,16 @@ def plant_constant(scenario: dict[str, Any], table: str, key: str, default: floa
     return float(require_number(value_of(entry, where), where, minimum=0))
 
 
+def _subtable(table: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+    value = table.get(key, {})
+    if not isinstance(value, dict):
+        raise ConfigError(f"[{where}.{key}] must be a table, got {value!r}")
+    return value
+
+
 def load_limits(scenario: dict[str, Any], control: dict[str, Any]) -> SafetyLimits:
     """``[psoc.limits]``: the command envelope; the build's own gains must lie inside it."""
-    table = section(scenario, "psoc").get("limits", {})
+    table = _subtable(section(scenario, "psoc"), "limits", "psoc")
     check_keys(table, RANGE_KEYS + ("governor_v_per_radps", "governor_margin_radps"), "psoc.limits")
     ranges = {}
     for key in RANGE_KEYS:
@@ -192,17 +201,17 @@ def load_limits(scenario: dict[str, Any], control: dict[str, Any]) -> SafetyLimi
 def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     psoc = section(scenario, "psoc")
     check_keys(psoc, PSOC_TABLES, "psoc")
-    kernel_table = psoc.get("kernel", {})
+    kernel_table = _subtable(psoc, "kernel", "psoc")
     check_keys(kernel_table, KERNEL_KEYS, "psoc.kernel")
     kernel = KernelConfig(**kernel_table)
-    c = _Table(psoc.get("control", {}), "psoc.control", CONTROL_KEYS)
-    tasks_table = psoc.get("tasks", {})
+    c = _Table(_subtable(psoc, "control", "psoc"), "psoc.control", CONTROL_KEYS)
+    tasks_table = _subtable(psoc, "tasks", "psoc")
     check_keys(tasks_table, FIRMWARE_TASKS, "psoc.tasks")
     rows = {}
     for name, extra in TASK_EXTRA_KEYS.items():
         if name not in tasks_table:
             raise ConfigError(f"psoc.tasks.{name}: missing (every task of the firmware needs a row)")
-        rows[name] = _Table(tasks_table[name], f"psoc.tasks.{name}", COMMON_TASK_KEYS + extra)
+        rows[name] = _Table(_subtable(tasks_table, name, "psoc.tasks"), f"psoc.tasks.{name}", COMMON_TASK_KEYS + extra)
     tasks = {name: TaskSpec(name, t.int("priority", None, minimum=0, maximum=kernel.max_priorities - 1),
                             t.int("stack_bytes", 512, minimum=128), _ns(t.num("cost_us", 0, minimum=0)))
              for name, t in rows.items()}
@@ -211,8 +220,8 @@ def load_psoc_config(scenario: dict[str, Any]) -> PsocConfig:
     if t_m_ns > t_c_ns:
         raise ConfigError(f"psoc.control: T_M = {t_m_ns / 1e6:g} ms must not exceed T_C = {t_c_ns / 1e6:g} ms (§5)")
     d, cp, ac, ua = rows["distance"], rows["compass"], rows["accelerometer"], rows["uart"]
-    isr = _Table(psoc.get("isr", {}), "psoc.isr", ISR_KEYS)
-    per = _Table(psoc.get("peripherals", {}), "psoc.peripherals", PERIPHERAL_KEYS)
+    isr = _Table(_subtable(psoc, "isr", "psoc"), "psoc.isr", ISR_KEYS)
+    per = _Table(_subtable(psoc, "peripherals", "psoc"), "psoc.peripherals", PERIPHERAL_KEYS)
     kp, ki = c.vec3("kp", 3.0), c.vec3("ki", 0.002)
     wheel_kp, wheel_ki = float(c.num("wheel_kp", 0.239, minimum=0)), float(c.num("wheel_ki", 0.051, minimum=0))
     limits = load_limits(scenario, {"kp": kp, "ki": ki, "wheel_kp": (wheel_kp,), "wheel_ki": (wheel_ki,)})
