@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 
 from network import keys, runs, scenario as scenarios, zenoh_config
-from network.errors import UserError
+from network.errors import ConfigError, UserError
 from network.hub import parse_speed
 
 ROLE_MODULES = {
@@ -72,24 +72,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
     """The scenario of ``run_dir`` with its logged inputs as mission steps, and its end time."""
-    try:
-        scenario = json.loads((run_dir / "scenario.json").read_text())
-        stats = json.loads((run_dir / "hub_stats.json").read_text())
-    except FileNotFoundError as err:
-        raise UserError(f"{run_dir}: not a finished run ({Path(err.filename).name} missing)") from None
-    inputs = run_dir / "inputs.jsonl"
-    steps = [json.loads(line) for line in inputs.read_text().splitlines()] if inputs.exists() else []
+    scenario = runs.read_json_object(run_dir / "scenario.json", "scenario")
+    stats = runs.read_json_object(run_dir / "hub_stats.json", "hub statistics")
+    end_s = stats.get("t_virtual_s")
+    if isinstance(end_s, bool) or not isinstance(end_s, (int, float)) or not end_s > 0:
+        raise UserError(f"{run_dir / 'hub_stats.json'}: t_virtual_s must be a positive number of seconds")
+    steps = runs.read_inputs(run_dir / runs.INPUTS_FILE)
+    if not isinstance(scenario.get("mission", []), list):
+        raise UserError(f"{run_dir / 'scenario.json'}: mission must be a list of steps")
     scenario["mission"] = list(scenario.get("mission", [])) + [
         {"at_s": step["t_ns"] / 1e9, "goal": list(step["goal"])} for step in steps]
     scenario["replay_of"] = str(run_dir)
-    return scenario, float(stats["t_virtual_s"])
+    return scenario, float(end_s)
 
 
 def run_replay(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     scenario, duration = replay_scenario(args.run)
-    from network.inline import check_scenario
-    check_scenario(scenario)
+    check_scenario_at_the_edge(scenario)
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
     if args.inline:
@@ -154,9 +154,31 @@ def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:
     scenario = scenarios.load(name)
     if seed is not None:
         scenario.setdefault("run", {})["seed"] = seed
-    from network.inline import check_scenario
-    check_scenario(scenario)
+    check_scenario_at_the_edge(scenario)
     return scenario
+
+
+def check_scenario_at_the_edge(scenario: dict[str, Any]) -> None:
+    """Every model built once (``check_scenario``), its refusal as one ConfigError line.
+
+    The mission is checked first: the NetPC is built last, and a failure after the other
+    nodes opened their CAN buses would add python-can's shutdown warnings to the line.
+    The models' own ValueErrors (a seed < 0, a CAN tx_order) are worded for a user.
+    """
+    from network.inline import check_scenario
+    from nodes.netpc.agent import parse_mission
+
+    name = scenario.get("name", "scenario")
+    try:
+        parse_mission(scenario)
+        check_scenario(scenario)
+    except UserError:
+        raise
+    except ValueError as err:
+        raise ConfigError(f"{name}: {err}") from None
+    except OverflowError as err:
+        raise ConfigError(f"{name}: a number is too large for the models ({err}); "
+                          "check the values you changed") from None
 
 
 def prepare_run_dir(run_dir: Path, scenario: dict[str, Any]) -> Path:
