@@ -39,7 +39,8 @@ from network.window import NEVER_NS, REPLY, Done, Envelope, Grant
 
 ROLES = ("plant", "psoc", "mbed", "netpc")
 PASSIVE = "plant"                 # answers sample requests only; never sends by itself
-RUN_KEYS = ("seed", "duration_s")
+RUN_KEYS = ("seed", "duration_s", "on_node_loss")
+NODE_LOSS = ("continue", "stop")
 PACED_AHEAD_NS = 1_000_000        # a paced run grants at most this far past the wall clock
 LAG_BUCKET_NS = 20_000            # resolution of the paced-lag percentiles
 LAG_BUCKETS = 5_000               # 0..100 ms; larger lags count in the last bucket (and in max)
@@ -52,11 +53,19 @@ def run_settings(scenario: dict) -> dict:
     if "quantum_ms" in table:
         raise ConfigError("run.quantum_ms: windows are event-driven now (docs/design.md §3); remove the key")
     check_keys(table, RUN_KEYS, "run")
-    return {"seed": require_number(table.get("seed", 1), "run.seed", integer=True)}
+    on_loss = table.get("on_node_loss", "continue")
+    if on_loss not in NODE_LOSS:
+        raise ConfigError(f"run.on_node_loss = {on_loss!r}: expected \"continue\" (a dead node is a hardware "
+                          "fault, the run goes on) or \"stop\" (the run ends)")
+    return {"seed": require_number(table.get("seed", 1), "run.seed", integer=True), "on_node_loss": on_loss}
 
 
 class Transport(Protocol):
-    def exchange(self, grants: dict[str, Grant]) -> dict[str, Done]: ...
+    def exchange(self, grants: dict[str, Grant]) -> dict[str, Done]:
+        """Send the grants; the dones of those who answered (a dead node does not)."""
+
+    def dead_roles(self) -> list[str]:
+        """Participants whose process is gone."""
 
 
 class ParticipantFailed(RuntimeError):
@@ -136,6 +145,7 @@ class Pacer:
 @dataclass
 class ConductorConfig:
     end_ns: int | None = None
+    on_node_loss: str = "continue"     # or "stop": see run_settings
 
 
 @dataclass
@@ -157,19 +167,39 @@ class Conductor:
         self.pacer = pacer
         self.roles = tuple(roles)
         self.active = tuple(r for r in self.roles if r != PASSIVE)
+        self.lost: dict[str, int] = {}  # a dead node: the instant it had reached (docs/design.md §1)
+        self.on_loss: Callable[[str, int, str], None] = lambda role, t_ns, reason: None
         self.clocks = {role: _Clock() for role in self.roles}
         self.horizon_ns = 0           # the latest instant any window was granted to
         self.seq = 0
         self.before_window: list[Callable[[int], None]] = []
         self.on_reply: Callable[[str, Envelope], None] = lambda role, env: None
+        self._paths()
+        self.profile = WallProfile()
+        self._t_ns = (-1, 0)          # (round, virtual time) of the last computation
+
+    def _paths(self) -> None:
         edges = [(p, q, d) for p in self.active for q in self.active
-                 if (d := media.min_delay_ns(p, q)) is not None]
+                 if (d := self.media.min_delay_ns(p, q)) is not None]
         # the message paths that avoid one participant (None: all of them), for the lookahead rules
         self._edges = {without: [(p, q, d) for p, q, d in edges if without not in (p, q)]
                        for without in (None, *self.active)}
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
-        self.profile = WallProfile()
-        self._t_ns = (-1, 0)          # (round, virtual time) of the last computation
+
+    def lose(self, role: str, reason: str) -> None:
+        """A node's process is gone: a hardware fault of that node. It stays dead at the
+        instant it had reached (its bus side unplugged, its outputs off) and the run goes
+        on without it; the plant (the world itself), or ``on_node_loss = "stop"``, ends it."""
+        if role in self.lost:
+            return
+        if role not in self.active or self.config.on_node_loss == "stop":
+            raise ParticipantFailed(role, reason)
+        t_ns = self.clocks[role].reached_ns
+        self.lost[role] = t_ns
+        self.active = tuple(r for r in self.active if r != role)
+        self._paths()
+        self.media.lose(role, t_ns)
+        self.on_loss(role, t_ns, reason)
 
     @property
     def t_ns(self) -> int:
@@ -186,6 +216,8 @@ class Conductor:
     # ------------------------------------------------------------------ rounds
     def step(self) -> bool:
         """One round; False if nothing could be granted (the pacer holds the run back)."""
+        for role in self.transport.dead_roles():
+            self.lose(role, "process left the network")
         for hook in self.before_window:
             hook(self.commit_ns())
         limit = self.pacer.limit_ns()
@@ -203,7 +235,10 @@ class Conductor:
         t0 = self.profile.add("exchange", t0)
         for role in self.roles:              # fixed order: the media see one sequence
             if role in grants:
-                self._accept(role, grants[role], dones[role])
+                if role in dones:
+                    self._accept(role, grants[role], dones[role])
+                else:
+                    self.lose(role, "process left the network")
         self.profile.add("route", t0)
         self.seq += 1
         self.horizon_ns = max(self.horizon_ns, *(g.t_end_ns for g in grants.values()))
@@ -334,7 +369,8 @@ class Conductor:
 
     def finished(self) -> bool:
         end = self.config.end_ns
-        return end is not None and all(self.clocks[r].reached_ns >= end for r in self.roles)
+        return end is not None and all(self.clocks[r].reached_ns >= end for r in (*self.active, PASSIVE)
+                                       if r in self.clocks)
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> str:
         """Run until the end time or until ``should_stop()``; returns why it stopped.
@@ -352,12 +388,13 @@ class Conductor:
 
     def stop_participants(self) -> None:
         t = self.t_ns
-        grants = {role: Grant(self.seq, t, t, [], stop=True) for role in self.roles}
+        grants = {role: Grant(self.seq, t, t, [], stop=True) for role in self.roles if role not in self.lost}
         self.transport.exchange(grants)
 
     def stats(self) -> dict:
         virtual_s = self.t_ns / 1e9
         return {"rounds": self.seq, "rounds_per_virtual_s": round(self.seq / virtual_s, 1) if virtual_s else 0.0,
+                "lost_nodes": {role: t / 1e9 for role, t in self.lost.items()},
                 "windows_per_role": {r: c.grants for r, c in self.clocks.items()},
                 "paced_lag": self.pacer.lag_percentiles()}
 

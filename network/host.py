@@ -52,6 +52,9 @@ class InlineTransport:
             dones[role] = decode_done(encode_done(done))
         return dones
 
+    def dead_roles(self) -> list[str]:
+        return []             # one process: nobody dies alone
+
     def close(self) -> None:
         for host in self.hosts.values():
             host.close()

@@ -84,9 +84,9 @@ class ZenohTransport:
             try:
                 key, payload = self._answers.get(timeout=0.1)
             except queue.Empty:
-                dead = [r for r in grants if r not in dones and r not in self.alive]
-                if dead:
-                    raise ParticipantFailed(dead[0], "process left the network")
+                waiting = [r for r in grants if r not in dones]
+                if all(r not in self.alive for r in waiting):
+                    return dones             # the others died: the conductor decides what that means
                 if time.monotonic() > deadline:
                     late = [r for r in grants if r not in dones]
                     raise ParticipantFailed(late[0], f"no answer within {WINDOW_TIMEOUT_S:.0f} s")
@@ -101,6 +101,9 @@ class ZenohTransport:
             if done.seq == seq and done.role in grants and key.endswith(f"/{done.role}/done"):
                 dones[done.role] = done
         return dones
+
+    def dead_roles(self) -> list[str]:
+        return [role for role in self.roles if role not in self.alive]
 
 
 class Hub:
@@ -130,8 +133,9 @@ class Hub:
             raise
         self.transport = ZenohTransport(session, self.prefix, ROLES, self.log)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
-        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns),
+        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns, settings["on_node_loss"]),
                                    Pacer(args.speed, self.log.warning))
+        self.conductor.on_loss = self._node_lost
         self.conductor.before_window.append(self._admit_external)
         self.conductor.on_reply = self._reply
         self._faults: queue.Queue[zenoh.Query] = queue.Queue()
@@ -190,6 +194,12 @@ class Hub:
             self._waiting_inputs[self._input_ids] = query
             self.media.submit_input(t_ns, "netpc", self._input_ids, request)
 
+    def _node_lost(self, role: str, t_ns: int, reason: str) -> None:
+        """A hardware fault of ``role``: said in the log and in failure.json at once."""
+        self.log.error("%s: %s at t=%.6f s; the run goes on without it", role, reason, t_ns / 1e9)
+        lost = [{"role": r, "t_virtual_s": t / 1e9} for r, t in self.conductor.lost.items()]
+        write_failure(self.run_dir, role, reason, t_ns, run_goes_on=True, lost=lost)
+
     def _reply(self, role: str, env: Envelope) -> None:
         """The NetPC's answer to an input: back to the client that asked."""
         try:
@@ -216,10 +226,11 @@ class Hub:
         self.transport.wait_attached(ATTACH_TIMEOUT_S, self.stopping)
         self.log.info("all nodes attached; conducting (event-driven windows)")
         reason = self.conductor.run(should_stop=self.stopping.is_set)
-        # the nodes close their files at the same window boundary, whatever ended the run
-        self.conductor.stop_participants()
         stats = {**self.status(), "ended_by": reason}
-        (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        # written before the nodes are told to stop: a node that exits now ends a run the hub recorded
+        write_atomic(self.run_dir / "hub_stats.json", json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        # the nodes close their files at the same instant, whatever ended the run
+        self.conductor.stop_participants()
         self.conductor.profile.write(self.run_dir / "profile" / "hub.json")
         self.log.info("%s at t=%.3f s (real-time factor %.2f)", reason, stats["t_virtual_s"],
                       stats["real_time_factor"])
@@ -231,6 +242,22 @@ class Hub:
             query.drop()
         self._waiting_inputs.clear()
         self._resources.close()
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` whole: a reader never sees half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def write_failure(run_dir: Path, role: str, reason: str, t_ns: int | None, run_goes_on: bool,
+                  lost: list | None = None) -> None:
+    record = {"role": role, "reason": reason, "t_virtual_s": None if t_ns is None else t_ns / 1e9,
+              "run_goes_on": run_goes_on}
+    if lost:
+        record["lost"] = lost
+    write_atomic(run_dir / "failure.json", json.dumps(record) + "\n")
 
 
 def parse_speed(text: str) -> float | None:
@@ -259,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:
         role, reason = (err.role, err.reason) if isinstance(err, ParticipantFailed) else ("hub", f"{err}")
         setup_logging("hub").error("%s: %s", role, reason)
-        (args.run_dir / "failure.json").write_text(json.dumps({"role": role, "reason": reason}) + "\n")
+        t_ns = hub.conductor.clocks[role].reached_ns if hub is not None and role in hub.conductor.clocks else None
+        write_failure(args.run_dir, role, reason, t_ns, run_goes_on=False)
         return 3
     finally:
         if hub is not None:

@@ -242,6 +242,7 @@ class Network:
         self.router = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.socketcand = {"host": "127.0.0.1", "port": free_loopback_port(), "channel": "can0"}
         self.procs: dict[str, subprocess.Popen] = {}
+        self.lost: set[str] = set()           # nodes that died while the run went on
         self._signal: int | None = None
         self._wake = threading.Event()
 
@@ -383,18 +384,29 @@ class Network:
         return missing[0] if missing else None
 
     def _supervise(self, watcher: "_Watcher", say: Any, json_summary: bool) -> int:
+        """A node that exits is a hardware fault the hub handles (the run goes on without
+        it), unless the scenario says ``[run] on_node_loss = "stop"``; the run has ended
+        normally when the hub has recorded its end (hub_stats.json) and exits 0."""
+        stop_on_loss = self.scenario.get("run", {}).get("on_node_loss", "continue") == "stop"
         while True:
             if self._signal is not None:
                 return self._stopped(say)
             hub = self.procs["hub"]
-            if hub.poll() == 0:
-                return self._finish(say, json_summary)
-            dead = self._dead()
-            crashed = [r for r in dead if self.procs[r].returncode != 0]
-            if crashed:
-                return self._fail(crashed[0], f"exited with code {self.procs[crashed[0]].returncode}", say)
-            if dead and not self._hub_finishes():
-                return self._fail(dead[0], "left the run before it ended", say)
+            if hub.poll() is not None:
+                if hub.returncode == 0:
+                    return self._finish(say, json_summary)
+                return self._fail("hub", f"exited with code {hub.returncode}", say)
+            ended = (self.run_dir / "hub_stats.json").exists()
+            for role in self._dead():
+                if role == "hub" or role in self.lost or ended:
+                    continue
+                code = self.procs[role].returncode
+                if stop_on_loss or role == "plant":
+                    return self._fail(role, f"exited with code {code}" if code else "left the run before it ended",
+                                      say)
+                self.lost.add(role)
+                say(f"axebot: {role} died (exit code {code}); the run goes on without it, as a hardware "
+                    "fault of that node (the hub names it in failure.json)")
             self._wake.wait(0.1)
 
     def _stopped(self, say: Any) -> int:
@@ -403,21 +415,21 @@ class Network:
         say(f"axebot: stopped by {signal.Signals(self._signal).name}; all processes ended")
         return 128 + self._signal
 
-    def _hub_finishes(self) -> bool:
-        """A node ends cleanly only when the hub ends the run; give the hub time to follow."""
-        try:
-            return self.procs["hub"].wait(timeout=STOP_GRACE_S) == 0
-        except subprocess.TimeoutExpired:
-            return False
-
     def _finish(self, say: Any, json_summary: bool) -> int:
         deadline = time.monotonic() + STOP_GRACE_S + 2
         while time.monotonic() < deadline and len(self._dead()) < len(self.procs):
             time.sleep(0.05)
-        failed = [r for r in self._dead() if self.procs[r].returncode != 0]
+        failed = [r for r in self._dead() if self.procs[r].returncode != 0 and r not in self.lost]
         if failed:
             return self._fail(failed[0], f"exited with code {self.procs[failed[0]].returncode}", say)
         runs.update_run(self.run_dir, state="finished")
+        if self.lost:
+            try:
+                lost = json.loads((self.run_dir / "failure.json").read_text()).get("lost", [])
+            except (OSError, ValueError):
+                lost = []
+            said = ", ".join(f"{n['role']} at t={n['t_virtual_s']:.3f} s" for n in lost) or ", ".join(sorted(self.lost))
+            say(f"axebot: the run went on without {said} (lost nodes, see failure.json)")
         from network.report import summarise
         summary = summarise(self.run_dir)
         if json_summary:

@@ -58,6 +58,7 @@ class Media:
         self._queues: dict[str, list[tuple[int, int, int, Envelope]]] = {}
         self._seq = 0
         self.undeliverable = 0
+        self.lost: set[str] = set()
         # how late a delivery reached its receiver, against its physical time
         self.lateness = {name: {"count": 0, "total_ns": 0, "max_ns": 0} for name in LATENESS_KINDS}
 
@@ -152,6 +153,19 @@ class Media:
         if arrival is not None:
             self._push(arrival, dst, env)
 
+    def lose(self, role: str, t_ns: int) -> None:
+        """A dead node: its controller off the bus, what was on its way to it dropped, and
+        (the PSoC) its H-bridge inputs released at that instant, so the motors coast."""
+        self.lost.add(role)
+        self.undeliverable += len(self._queues.pop(role, ()))
+        if role in CAN_NODES:
+            self.can.inject("unplug", node=role)
+        if WIRING.get(role) == "plant":
+            self.route(role, [Envelope(t_ns, SIGNAL, ["bridge", [wheel, 0.0, 1, False]]) for wheel in range(3)])
+
     def _push(self, t_ns: int, dst: str, env: Envelope) -> None:
+        if dst in self.lost:
+            self.undeliverable += 1
+            return
         heapq.heappush(self._queues.setdefault(dst, []), (t_ns, _KIND_ORDER[env.kind], self._seq, env))
         self._seq += 1

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from nodes.rtos.trace import read_trace
 from tests.netutil import LiveRun, axebot, running, pid_alive, port_free
 
 pytestmark = pytest.mark.slow
@@ -112,8 +113,10 @@ def test_ctrl_c_stops_all_five_and_frees_the_ports(tmp_path):
         run.close()
 
 
-def test_a_dead_node_is_named_and_the_rest_are_stopped(tmp_path):
-    run = LiveRun(tmp_path / "run", "--scenario", "idle")
+def test_with_on_node_loss_stop_a_dead_node_is_named_and_the_rest_are_stopped(tmp_path):
+    stop = tmp_path / "stop.toml"
+    stop.write_text('include = ["idle.toml"]\n[run]\non_node_loss = "stop"\n')
+    run = LiveRun(tmp_path / "run", "--scenario", str(stop))
     try:
         info = run.wait_running()
         os.kill(info["pids"]["psoc"], signal.SIGKILL)
@@ -123,6 +126,45 @@ def test_a_dead_node_is_named_and_the_rest_are_stopped(tmp_path):
         assert not [r for r, pid in info["pids"].items() if pid_alive(pid)]
     finally:
         run.close()
+
+
+def test_a_dead_mbed_is_a_hardware_fault_the_watchdog_brakes_and_the_run_goes_on(tmp_path):
+    """kill -9 of the mbed mid-run: named at once, the run goes on, the PSoC's CAN watchdog
+    stops the robot within 250 ms of virtual time, and the ground truth shows it."""
+    run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "0.5", "--duration", "6")
+    try:
+        info = run.wait_running()
+        deadline = time.monotonic() + 120
+        while run.status()["t_virtual_s"] < 0.6 and time.monotonic() < deadline:
+            time.sleep(0.05)                      # until the robot is on its way to the goal
+        os.kill(info["pids"]["mbed"], signal.SIGKILL)
+        killed_wall = time.monotonic()
+        failure = tmp_path / "run" / "failure.json"
+        while not failure.exists() and time.monotonic() < killed_wall + 20:
+            time.sleep(0.05)
+        assert failure.exists() and time.monotonic() - killed_wall < 5
+        record = json.loads(failure.read_text())
+        assert record["role"] == "mbed" and record["run_goes_on"] is True
+        t_death = record["t_virtual_s"]
+        status = run.status()
+        assert status["nodes"]["hub"]["lost_nodes"] == {"mbed": t_death}
+        out, err = run.proc.communicate(timeout=120)
+        assert run.proc.returncode == 0, err
+        assert "mbed died" in out + err and "went on without mbed" in out + err
+    finally:
+        run.close()
+    assert not [r for r, pid in info["pids"].items() if pid_alive(pid)]
+    import csv
+    rows = list(csv.DictReader((tmp_path / "run" / "ground_truth.csv").open()))
+    assert float(rows[-1]["t_ns"]) == 6e9                    # the plant ran to the end
+    moving = [r for r in rows if abs(float(r["t_ns"]) / 1e9 - t_death) < 0.01]
+    assert max(abs(float(moving[0][f"wheel{i}_radps"])) for i in (1, 2, 3)) > 5       # it was driving
+    trace_marks = [e for e in read_trace(tmp_path / "run" / "psoc_trace.msgpack")[1]
+                   if e.kind == "mark" and e.name == "can_watchdog"]
+    assert trace_marks and 0 < trace_marks[0].t_ns / 1e9 - t_death <= 0.25
+    # braked: the wheels at rest within a second of the watchdog
+    after = [r for r in rows if float(r["t_ns"]) / 1e9 > trace_marks[0].t_ns / 1e9 + 1.0]
+    assert after and all(abs(float(r[f"wheel{i}_radps"])) < 0.5 for r in after for i in (1, 2, 3))
 
 
 def _run_point(run_dir: Path, duration: str = "6") -> subprocess.CompletedProcess:
