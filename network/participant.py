@@ -48,3 +48,29 @@ def run_file(run_dir: str | Path, name: str) -> Path:
     path = Path(run_dir) / name
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
+
+
+FLUSH_EVERY_NS = 100_000_000
+
+
+class RecordFile:
+    """A run file that survives a ``kill -9`` of its process: records go to the disk
+    whole, at the latest 100 ms of virtual time after they were written. The buffer is
+    far larger than 100 ms of records, so only ``written`` ever flushes it, always at a
+    record boundary."""
+
+    BUFFER_BYTES = 1 << 20
+
+    def __init__(self, path: Path, mode: str = "w") -> None:
+        text = "b" not in mode
+        self.file = open(path, mode, buffering=self.BUFFER_BYTES, **({"newline": ""} if text else {}))
+        self._flush_at_ns = FLUSH_EVERY_NS
+
+    def written(self, t_ns: int) -> None:
+        """Whole records up to virtual ``t_ns`` are in the buffer: on disk if it is time."""
+        if t_ns >= self._flush_at_ns:
+            self.file.flush()
+            self._flush_at_ns = (t_ns // FLUSH_EVERY_NS + 1) * FLUSH_EVERY_NS
+
+    def close(self) -> None:
+        self.file.close()

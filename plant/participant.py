@@ -17,7 +17,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from network.participant import Participant, run_file
+from network.participant import Participant, RecordFile, run_file
 from network.scenario import section
 from network.window import SIGNAL, Envelope, Step
 from plant.model import Plant
@@ -38,8 +38,8 @@ class PlantNode(Participant):
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         self.plant = make_plant(scenario)
         self._next_sample_ns = 0
-        self._file = open(run_file(run_dir, "ground_truth.csv"), "w", newline="") if run_dir else None
-        self._csv = csv.writer(self._file, lineterminator="\n") if self._file else None
+        self._file = RecordFile(run_file(run_dir, "ground_truth.csv")) if run_dir else None
+        self._csv = csv.writer(self._file.file, lineterminator="\n") if self._file else None
         if self._csv:
             self._csv.writerow(TRUTH_COLUMNS)
         self.ignored_signals = 0
@@ -91,6 +91,7 @@ class PlantNode(Participant):
         p = self.plant
         values = (*p.pose(), *p.body_velocity(), *p.wheel_speeds())
         self._csv.writerow((p.t_ns, *(f"{v:.6f}" for v in values)))
+        self._file.written(p.t_ns)
 
     def status(self) -> dict[str, Any]:
         x, y, theta = self.plant.pose()

@@ -271,3 +271,42 @@ def test_a_paced_run_reports_its_lag_and_says_once_when_it_cannot_keep_up(tmp_pa
     assert paced.returncode == 0, paced.stderr
     lag = json.loads((tmp_path / "paced" / "hub_stats.json").read_text())["paced_lag"]
     assert lag["samples"] > 100 and 0 <= lag["p50_ms"] <= lag["p99_ms"] <= max(lag["max_ms"], 0.02) + 0.02
+
+
+CRASH_FILES = {"hub": "can.log", "plant": "ground_truth.csv", "psoc": "psoc_trace.msgpack", "netpc": "telemetry.csv"}
+
+
+def _last_record_s(path: Path) -> float:
+    """The virtual time of the file's last record, reading it the way its users do."""
+    if path.name == "can.log":
+        import can
+        frames = list(can.LogReader(path))          # every line parses
+        return frames[-1].timestamp
+    if path.suffix == ".msgpack":
+        from nodes.rtos.trace import scan_trace
+        _, events, problem = scan_trace(path)
+        assert problem is None, problem              # whole records only
+        return events[-1].t_ns / 1e9
+    import csv
+    rows = list(csv.reader(path.open()))
+    assert len({len(r) for r in rows}) == 1, "a row was cut"
+    return int(rows[-1][0]) / 1e9
+
+
+@pytest.mark.parametrize("role", sorted(CRASH_FILES))
+def test_a_kill_9_loses_at_most_the_last_100_ms_of_a_file(tmp_path, role):
+    run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "1", "--duration", "30")
+    try:
+        info = run.wait_running()
+        deadline = time.monotonic() + 120
+        while (t_before := run.status()["t_virtual_s"]) < 1.5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.kill(info["pids"][role], signal.SIGKILL)
+        deadline = time.monotonic() + 20
+        while pid_alive(info["pids"][role]) and time.monotonic() < deadline:
+            time.sleep(0.02)                          # gone: its file no longer changes
+        last = _last_record_s(tmp_path / "run" / CRASH_FILES[role])
+    finally:
+        run.close()
+    # telemetry rows come every 50 ms, so its last one may be up to 150 ms before the kill
+    assert last >= t_before - (0.15 if role == "netpc" else 0.1), (role, last, t_before)

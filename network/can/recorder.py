@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 
 from network.can.events import FrameDelivered
+from network.participant import RecordFile
 
 
 class BusRecorder:
@@ -22,8 +23,11 @@ class BusRecorder:
         self.path = Path(path)
         self.channel = channel
         self.frames = 0
+        self._file = None
         if self.path.suffix == ".log":
-            self._writer = can.CanutilsLogWriter(self.path, channel=channel)
+            # our own file, so a kill -9 leaves whole lines at most 100 ms of virtual time behind
+            self._file = RecordFile(self.path)
+            self._writer = can.CanutilsLogWriter(self._file.file, channel=channel)
         else:
             self._writer = can.Logger(self.path)
 
@@ -36,6 +40,8 @@ class BusRecorder:
                               channel=self.channel, is_rx=True)
         self._writer.on_message_received(msg)
         self.frames += 1
+        if self._file is not None:
+            self._file.written(int(round(msg.timestamp * 1e9)))
 
     def record_events(self, events) -> None:
         """Record every FrameDelivered of an ``advance()`` result."""

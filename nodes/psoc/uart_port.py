@@ -12,10 +12,12 @@ import os
 import tty
 from pathlib import Path
 
+from network.participant import RecordFile
+
 
 class UartPort:
     def __init__(self, log_path: Path | None, with_pty: bool) -> None:
-        self._log = open(log_path, "wb") if log_path else None
+        self._log = RecordFile(log_path, "wb") if log_path else None
         self._master: int | None = None
         self.pty_path: str | None = None
         self.dropped = 0
@@ -28,7 +30,8 @@ class UartPort:
 
     def write(self, t_ns: int, data: bytes) -> None:
         if self._log:
-            self._log.write(data)
+            self._log.file.write(data)
+            self._log.written(t_ns)
         if self._master is not None:
             try:
                 os.write(self._master, data)

@@ -44,6 +44,8 @@ from typing import Any, Iterable, NamedTuple
 
 import msgpack
 
+from network.participant import RecordFile
+
 TRACE_FORMAT = "axebot-rtos-trace/1"
 
 
@@ -65,12 +67,15 @@ class TraceWriter:
 
     def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
         self._packer = msgpack.Packer()
-        self._out = open(path, "wb")
+        self._file = RecordFile(Path(path), "wb")
+        self._out = self._file.file
         self._out.write(self._packer.pack({"format": TRACE_FORMAT, **header}))
 
-    def write(self, events: Iterable[TraceEvent]) -> None:
+    def write(self, events: list[TraceEvent]) -> None:
         pack = self._packer.pack
         self._out.write(b"".join(pack(tuple(ev)) for ev in events))
+        if events:
+            self._file.written(events[-1].t_ns)
 
     def close(self) -> None:
         self._out.close()
@@ -80,7 +85,7 @@ def write_trace(path: str | Path, header: dict[str, Any], events: Iterable[Trace
     """Write a whole trace at once (see :class:`TraceWriter`)."""
     writer = TraceWriter(path, header)
     try:
-        writer.write(events)
+        writer.write(list(events))
     finally:
         writer.close()
 
