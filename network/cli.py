@@ -15,30 +15,41 @@ from network.errors import UserError
 
 INTERNAL_ERROR_EXIT = 70    # EX_SOFTWARE (sysexits.h)
 
-# module path of each tool, in the order `axebot --help` lists them
-TOOL_MODULES = (
-    "network.launcher",      # up
-    "nodes.netpc.client",    # goal, status
-    "nodes.rtos.schedule_cli",  # schedule
-    "nodes.rtos.trace_cli",  # trace
-    "plant.cli",             # plant
-    "network.can.cli",       # can
-)
+# each sub-command: the module that registers it and the line `axebot --help` shows, in
+# that order. Only the module of the command given is imported (python-can's BACKENDS
+# table is the model), so `axebot status` does not load the plant, the DBC or matplotlib.
+COMMANDS = {
+    "up": ("network.launcher", "start the whole network (hub, plant, psoc, mbed, netpc)"),
+    "replay": ("network.launcher", "run a finished run again, with its CLI inputs at their virtual times"),
+    "prepare": ("network.launcher", "write a run directory for processes started by hand or by compose.yaml"),
+    "goal": ("nodes.netpc.client", "send a point-stabilisation goal from the NetPC node"),
+    "status": ("nodes.netpc.client", "pose, node health and bus load of the live run"),
+    "schedule": ("nodes.rtos.schedule_cli", "run a task set on the emulated kernel alone; measured vs. RTA"),
+    "trace": ("nodes.rtos.trace_cli", "export a PSoC kernel trace to Perfetto JSON, VCD or a Gantt PNG"),
+    "plant": ("plant.cli", "run the robot's physics alone with constant duties"),
+    "can": ("network.can.cli", "CAN bus tools: frame timing, fault injection"),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with ``command``'s tool registered, or with every command's one-line
+    help when no known command is given (``axebot --help``)."""
     parser = argparse.ArgumentParser(
         prog="axebot",
         description="Emulator of the AxeBot robot's microcontroller network.",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in TOOL_MODULES:
-        importlib.import_module(module_name).register(subparsers)
+    if command in COMMANDS:
+        importlib.import_module(COMMANDS[command][0]).register(subparsers)
+    else:
+        for name, (_, help_line) in COMMANDS.items():
+            subparsers.add_parser(name, help=help_line)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

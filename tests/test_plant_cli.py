@@ -8,20 +8,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-AXEBOT = ROOT / ".venv" / "bin" / "axebot"
-# network/cli.py's main with only this tool registered: used while other tools'
-# modules are still missing, so `axebot --help` cannot build its parser yet
-PLANT_ONLY = ("import sys, network.cli as c; c.TOOL_MODULES = ('plant.cli',); "
-              "sys.exit(c.main(sys.argv[1:]))")
 
 
 def _command() -> list[str]:
-    if AXEBOT.exists():
-        probe = subprocess.run([str(AXEBOT), "plant", "--help"], capture_output=True, text=True,
-                               timeout=60, cwd=ROOT)
-        if probe.returncode == 0:
-            return [str(AXEBOT)]
-    return [sys.executable, "-c", PLANT_ONLY]
+    return [sys.executable, "-m", "network.cli"]
 
 
 @pytest.fixture(scope="module")
