@@ -363,6 +363,34 @@ def mutex_timeout_disinherits(k):
 
 
 @scenario(until=5 * MS)
+def mutex_give_with_waiter_after_disinherit(k):
+    """
+    0 H running; H blocked; L running; mutex_lock A L; mutex_lock B L
+    1000000 L ready; W running; W blocked; L running
+    2000000 H ready; L ready; H running; priority L 3; H blocked; L running
+    2500000 mutex_unlock A L; H ready
+    2700000 mutex_unlock B L; priority L 1; W ready
+    3000000 L ready; H running; mutex_lock A H
+    3500000 mutex_unlock A H; H suspended; L running
+    3700000 L suspended; W running; mutex_lock B W; W suspended; idle running
+    """
+    # Issue 11 item 1. L (P1) holds A and B; the 1 ms time slice lets W (P1)
+    # block on B (equal priority: no inheritance). H (P3) wakes at tick 2 and
+    # blocks on A: L inherits P3. Giving A keeps P3 (B still held) and readies
+    # H without a switch (3 > 3 is false). Giving B drops L to P1 and readies
+    # W: a task waits, so only xTaskRemoveFromEventList decides (W 1 > L 1 is
+    # false) and L keeps the CPU at P1 with H (P3) ready, until the tick at
+    # 3 ms finds two tasks in L's ready list and switches: to H, the highest.
+    # L, still first in the P1 list, runs before W when H suspends.
+    a = k.create_mutex("A")
+    b = k.create_mutex("B")
+    k.create_task("L", 1, once(lock(a), lock(b), compute(5 * MS // 2), unlock(a),
+                               compute(200_000), unlock(b), compute(MS // 2)))
+    k.create_task("W", 1, once(lock(b)))
+    k.create_task("H", 3, once(delay(2), lock(a), compute(MS // 2), unlock(a)))
+
+
+@scenario(until=5 * MS)
 def queue_receive_timeout_and_full_send(k):
     """
     0 C running; C blocked; P running

@@ -174,7 +174,19 @@ class SyncCalls:
         return STOP
 
     def _mutex_give(self, task: Task, m: Mutex) -> bool:
-        """xSemaphoreGive on a mutex: xTaskPriorityDisinherit, then wake a waiter."""
+        """xSemaphoreGive on a mutex: xTaskPriorityDisinherit, then wake a waiter.
+
+        The yield follows xQueueGenericSend (queue.c at FreeRTOS-Kernel 4269c69,
+        lines 1043-1068): prvCopyDataToQueue disinherits first (line 2413,
+        xTaskPriorityDisinherit in tasks.c lines 6799-6880, which returns pdTRUE
+        whenever it lowered the priority); then, if a task waits on the mutex,
+        only xTaskRemoveFromEventList decides, comparing the woken task with the
+        giver's priority *after* disinheritance (tasks.c line 5506, '>'). The
+        "yield after disinherit" branch (queue.c line 1062) runs only when no task
+        waits. So a holder that drops to its base priority and wakes an equal
+        waiter keeps the CPU even if a higher task made ready earlier is waiting
+        (it runs at the next tick's time slice or when the giver blocks).
+        """
         if m.holder is None:
             self._emit("sem_give_failed", m.name, task.name)
             return False
@@ -184,16 +196,17 @@ class SyncCalls:
         m.holder = None
         task.mutexes_held -= 1
         self._emit("mutex_unlock", m.name, task.name)
-        switch = False
         # Simplified inheritance (Book §8.3.3): back to the base priority only
         # when the holder has released every mutex (uxMutexesHeld == 0).
-        if task.priority != task.base_priority and task.mutexes_held == 0:
+        disinherited = task.priority != task.base_priority and task.mutexes_held == 0
+        if disinherited:
             self._set_priority(task, task.base_priority)
-            switch = True
-        if m.waiters and self._unblock_from_event(m.waiters):
-            switch = True
+        if m.waiters:
+            switch = self._unblock_from_event(m.waiters)
+        else:
+            switch = disinherited
         if switch:
-            self._pendsv = True
+            self._pendsv = True          # queueYIELD_IF_USING_PREEMPTION
         return True
 
     def _disinherit_after_timeout(self, m: Mutex) -> None:
