@@ -79,6 +79,15 @@ def once(*calls):
     return body
 
 
+def take_loop(sem, ns):
+    """A body that takes ``sem`` and computes ``ns``, forever."""
+    def body():
+        while True:
+            yield take(sem)
+            yield compute(ns)
+    return body
+
+
 def hw_at(k, t_ns, *irqs):
     k.schedule_hardware(t_ns, lambda: [k.pend_interrupt(i) for i in irqs])
 
@@ -607,12 +616,7 @@ def isr_entry_exit_cost(k):
         yield give_from_isr(s)
     k.create_interrupt("irq", 5, isr)
     k.create_task("L", 1, once(compute(10 * MS)))
-
-    def h():
-        while True:
-            yield take(s)
-            yield compute(100_000)
-    k.create_task("H", 2, h, release=s)
+    k.create_task("H", 2, take_loop(s, 100_000), release=s)
     hw_at(k, 100_000, "irq")
 
 
@@ -636,6 +640,54 @@ def same_instant_irq_and_systick_order(k):
     k.create_interrupt("t5", 5, isr)
     PeriodicTimer(k, "t7", period_ns=MS, offset_ns=MS)
     hw_at(k, 2 * MS, "t5")
+
+
+def _release_on_a_tick(k):
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    k.create_task("L", 1, once(compute(2 * MS)))
+    k.create_task("K", 2, take_loop(s, MS // 2))
+    k.create_task("D", 2, once(delay(1), compute(300_000)))
+    hw_at(k, MS, "irq")
+
+
+@scenario(until=3 * MS, ticks=True)
+def pendsv_before_systick_at_one_instant(k):
+    """
+    0 D running; D blocked; K running; K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; L ready; K running; tick tick 1; D ready; K ready; D running
+    1300000 D suspended; K running; sem_take s K
+    1800000 K blocked; L running
+    2000000 tick tick 2
+    2800000 L suspended; idle running
+    """
+    # Issue 11 item 2, the Cortex-M3 order. At 1 ms the timer IRQ (level 5) and
+    # SysTick pend together; the ISR readies K (P2 > L) and pends PendSV. PendSV
+    # (exception 14) and SysTick (15) share the lowest level, so PendSV goes
+    # first: K is switched in before the tick. The tick then wakes D (P2, equal:
+    # no switch for the wake) but finds K and D in K's ready list: the time
+    # slice pends a second switch and D (after K's pxIndex) runs; K gets 0 ns
+    # and its take completes only when D ends. K's job: 1 ms -> 1.8 ms.
+    _release_on_a_tick(k)
+
+
+@scenario(until=3 * MS, ticks=True, tick_before_pendsv=True)
+def systick_before_pendsv_option(k):
+    """
+    0 D running; D blocked; K running; K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; tick tick 1; D ready; L ready; K running; sem_take s K
+    1500000 K blocked; D running
+    1800000 D suspended; L running
+    2000000 tick tick 2
+    2800000 L suspended; idle running
+    """
+    # The same set with tick_before_pendsv: SysTick runs before the pended
+    # PendSV, so the tick sees L running (alone at P1: no slice) and one switch
+    # picks from [K, D]: K, the first in the list. K's job: 1 ms -> 1.5 ms.
+    _release_on_a_tick(k)
 
 
 @scenario(until=3 * MS)
@@ -860,7 +912,7 @@ def table2_first_21_ms(k):
     10002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; idle ready; motor running; sem_take motor_release motor
     10402000 job_end motor; motor blocked; idle running
     20000000 isr_enter motor_timer
-    20002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; release accel; accel ready; idle ready; motor running; sem_take motor_release motor
+    20002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; idle ready; motor running; release accel; accel ready; sem_take motor_release motor
     20402000 job_end motor; motor blocked; accel running; mutex_lock i2c accel
     20702000 mutex_unlock i2c accel; job_end accel; accel blocked; idle running
     """
@@ -870,7 +922,9 @@ def table2_first_21_ms(k):
     # first takes succeed at once. compass and accel share the I2C mutex at P1:
     # the 3 ms slice hands the CPU to accel, which blocks on the mutex without
     # inheritance (equal priority). At 20 ms the tick waits behind the motor ISR
-    # (level 5 before SysTick), then wakes accel, which runs after motor.
+    # (level 5 before SysTick); the PendSV the ISR pends is taken before it
+    # (exception 14 before 15), so motor is switched in first; then the tick
+    # wakes accel (P1, no switch), which runs after motor.
     _table2_first_jobs(k)
 
 

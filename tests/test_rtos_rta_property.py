@@ -2,7 +2,8 @@
 
 Timer-ISR + binary-semaphore periodic tasks, as ``axebot schedule`` builds them:
 (a) soundness: no measured response exceeds the RTA bound, with random offsets,
-    equal priorities, time slicing on/off, the kernel's overheads, and sometimes a
+    equal priorities, time slicing on/off, the kernel's overheads, both exception
+    orders at one instant (PendSV before SysTick, or after), and sometimes a
     self-suspending delay-released body (compute, delay, compute) among them;
 (b) exactness: synchronous release, distinct priorities, no overhead — the
     measured worst case equals the bound (the critical instant is simulated),
@@ -42,7 +43,8 @@ def task_sets(draw, *, synchronous: bool, distinct: bool, overheads: bool, spora
                       "body": [{"compute_us": draw(st.integers(10, 300))},
                                {"delay_ms": draw(st.integers(3, 20))},
                                {"compute_us": draw(st.integers(10, 1500))}]})
-    kernel = {"tick_hz": 1000, "time_slicing": draw(st.booleans()) if overheads else True}
+    kernel = {"tick_hz": 1000, "time_slicing": draw(st.booleans()) if overheads else True,
+              "tick_before_pendsv": draw(st.booleans())}   # both exception orders
     if overheads:
         kernel.update(context_switch_ns=draw(st.sampled_from([0, 6250])),
                       tick_isr_ns=draw(st.sampled_from([0, 5000])),

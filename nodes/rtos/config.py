@@ -44,6 +44,13 @@ class KernelConfig:
     max_syscall_nvic_priority  configMAX_SYSCALL_INTERRUPT_PRIORITY as an NVIC level
                              (PSoC template 0xBF = level 5): ISRs more urgent than this
                              must not call ...FromISR functions.
+    tick_before_pendsv       False (the Cortex-M3 order): PendSV and SysTick share the
+                             lowest level (port.c lines 56-57, 390-391), so a pending
+                             PendSV (exception 14) is taken before the SysTick
+                             (exception 15) and the level-7 IRQs of the same instant;
+                             True: the emulator's former order, SysTick (and every
+                             other exception) first, PendSV last, so a switch sees
+                             the tick's effects.
     """
 
     tick_hz: int = 1000
@@ -60,6 +67,7 @@ class KernelConfig:
     resume_preempts_equal: bool = False
     idle_should_yield: bool = True
     max_syscall_nvic_priority: int = 5
+    tick_before_pendsv: bool = False
 
     def __post_init__(self) -> None:
         for name in ("tick_hz", "context_switch_ns", "tick_isr_ns", "isr_entry_ns",

@@ -11,9 +11,8 @@ current task (pxCurrentTCB). Exceptions:
 - application interrupts, NVIC priority 0..7 (lower number = more urgent),
   exception number 16 + IRQn in creation order;
 - SysTick at level 7 (exception 15): xTaskIncrementTick;
-- PendSV at level 7: the context switch (vTaskSwitchContext), modelled as
-  taking place only when no other exception is active or pending
-  (tail-chained after the last one).
+- PendSV at level 7 (exception 14): the context switch (vTaskSwitchContext),
+  taken only when no exception is active (tail-chained after the last one).
 
 An exception preempts the running handler only if strictly more urgent
 (NVIC: equal priority never preempts). A task stays "running" while an ISR
@@ -24,8 +23,12 @@ Same-timestamp order, fixed and tested:
 1. hardware callbacks scheduled for that instant (FIFO), which may pend IRQs;
 2. the SysTick of that instant is pended;
 3. pending exceptions are taken by (NVIC priority, exception number), so a
-   level-5 IRQ runs before SysTick and SysTick before a level-7 IRQ;
-4. PendSV (the context switch) after every handler has exited;
+   level-5 IRQ runs before SysTick and SysTick before a level-7 IRQ; a pending
+   PendSV (7, 14) is taken, once no handler is active, before SysTick (7, 15)
+   and the level-7 IRQs: the Cortex-M3 order, so a switch pended by a timer ISR
+   happens before the tick of the same instant, which may pend a second one
+   (``tick_before_pendsv=True``: PendSV only after every pending exception);
+4. PendSV again if a handler pended it;
 5. task continuation last: a compute that ends exactly on a tick finishes
    after the tick's switch decision (it may be switched out with 0 ns left).
 
@@ -68,6 +71,7 @@ from .trace import TraceEvent
 IDLE_NAME = "idle"
 SYSTICK_NAME = "SysTick"
 _SYSTICK_KEY = (7, 15)      # (NVIC level, exception number)
+_PENDSV_LEVEL = 7           # PendSV is exception 14 at the same (lowest) level
 _TASK_LEVEL = 256           # no exception active
 _FOREVER_NS = 1 << 62       # the idle task's endless compute (~146 years)
 _new_tuple = tuple.__new__
@@ -349,7 +353,8 @@ class Kernel(SyncCalls):
             heapq.heappop(heap)[2]()
         if self._next_tick_ns == t_ns:
             self._next_tick_ns = t_ns + self.tick_period_ns
-            if self._isr_stack or self._pending:
+            if self._isr_stack or self._pending or (
+                    self._pendsv and not self.config.tick_before_pendsv):
                 self._pend_systick()
             else:
                 self._take_systick()     # fast path: nothing to arbitrate against
@@ -383,6 +388,10 @@ class Kernel(SyncCalls):
             prio, _, isr = pending[0]
             if prio >= level:
                 break
+            if prio == _PENDSV_LEVEL and self._pendsv and not stack \
+                    and not self.config.tick_before_pendsv:
+                self._context_switch()   # PendSV (7, 14) outranks SysTick (7, 15), level-7 IRQs
+                continue
             del pending[0]
             if isr is None:
                 self._systick_pending = False

@@ -37,7 +37,12 @@ The bound for task *i* is the classic busy-window iteration
   count is ``⌊(w + J)/T⌋ + 1``, releases in the closed window ``[0, w]``). This
   is the emulated kernel's rule that hardware interrupts at an instant are taken
   before a task's compute that ends at that instant (kernel.py, same-timestamp
-  order); the textbook ``⌈(w + J)/T⌉`` assumes the opposite.
+  order); the textbook ``⌈(w + J)/T⌉`` assumes the opposite. It holds for both
+  exception orders of the kernel (PendSV before SysTick, the Cortex-M3 default,
+  or after, ``tick_before_pendsv``): each puts every exception and switch of an
+  instant before the continuation of a task. The order only decides which
+  ready task of one level runs first at a release on a tick, an equal-priority
+  ordering the hep interference already charges in full.
 - The idle task: a task at priority 0 shares its level with the idle task. With
   configIDLE_SHOULD_YIELD (``idle_yields=True``) the idle task gives the CPU
   straight back and costs nothing; without it, time slicing hands the idle task
