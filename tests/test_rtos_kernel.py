@@ -18,6 +18,7 @@ from nodes.rtos import (
     give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, send_from_isr,
     suspend, take, unlock,
 )
+from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
 
 from nodes.rtos.taskset import build_kernel, load_taskset
@@ -528,14 +529,15 @@ def test_random_task_sets_account_cpu_exactly_and_respect_priorities(specs, slic
     cpu, running, last = _cpu_per_task(k.trace)
     if running is not None:       # the task running at the end has run up to now
         cpu[running] = cpu.get(running, 0) + k.now_ns - last
-    first = next(e.name for e in k.trace if e.kind == "task_state" and e.arg == "running")
-    for name in asked:
-        # Every compute requested was consumed exactly, except what is left now;
-        # each switch into the task (but the scheduler's first) costs one switch.
-        switches_in = sum(1 for e in k.trace if e.kind == "task_state" and e.name == name
-                          and e.arg == "running") - (name == first)
-        charged = asked[name] + switches_in * cost["context_switch_ns"]
-        assert cpu.get(name, 0) == charged - k.task(name).remaining
+    asked["idle"] = _FOREVER_NS                  # the idle task's one endless compute
+    switches_in = sum(1 for e in k.trace if e.kind == "task_state" and e.arg == "running") - 1
+    # Every compute requested was consumed exactly, except what is left now; the
+    # rest of each task's CPU is switch cost, and each switch (but the
+    # scheduler's first) costs one, charged to the incoming task or, if that
+    # task is switched out before it ran it, handed on to the next one.
+    overhead = {name: cpu.get(name, 0) + k.task(name).remaining - asked[name] for name in asked}
+    assert all(ns >= 0 for ns in overhead.values()), overhead
+    assert sum(overhead.values()) == switches_in * cost["context_switch_ns"]
 
     # Fixed-priority preemption: after each instant, no ready task outranks the
     # running one by effective priority (ISR gives use portYIELD_FROM_ISR; the

@@ -674,6 +674,25 @@ def pendsv_before_systick_at_one_instant(k):
     _release_on_a_tick(k)
 
 
+@scenario(until=3 * MS, ticks=True, context_switch_ns=10_000)
+def second_switch_at_one_instant_pays_the_first(k):
+    """
+    0 D running; D blocked; K running
+    10000 K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; L ready; K running; tick tick 1; D ready; K ready; D running
+    1320000 D suspended; K running
+    1330000 sem_take s K
+    1830000 K blocked; L running
+    2000000 tick tick 2
+    2860000 L suspended; idle running
+    """
+    # The hardware-order set with 10 us per switch. At 1 ms K is switched in
+    # and out again before it ran its switch cost: both PendSVs precede D's
+    # work (D starts at 1.02 ms, ends at 1.32 ms), and K pays only the switch
+    # back to it. L has 2 ms - 0.98 ms left at 1.83 ms, after its 10 us switch.
+    _release_on_a_tick(k)
+
+
 @scenario(until=3 * MS, ticks=True, tick_before_pendsv=True)
 def systick_before_pendsv_option(k):
     """

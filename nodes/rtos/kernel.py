@@ -33,7 +33,8 @@ Same-timestamp order, fixed and tested:
    after the tick's switch decision (it may be switched out with 0 ns left).
 
 Costs: ``context_switch_ns`` is charged as CPU time of the incoming task at each
-switch (so it shows as that task running and counts in its response time);
+switch (so it shows as that task running and counts in its response time;
+a task switched out before it ran that cost hands the rest to the next one);
 ``tick_isr_ns`` is the SysTick handler's whole cost; ``isr_entry_ns`` /
 ``isr_exit_ns`` frame every application ISR and lie inside its
 isr_enter/isr_exit records. The first task started by vTaskStartScheduler pays
@@ -106,6 +107,7 @@ class Kernel(SyncCalls):
         self._ready_mask = 0                       # uxTopReadyPriority as a bitmap
         self._delayed: list[tuple[int, int, Task]] = []   # (wake tick, seq, task)
         self._delay_seq = 0
+        self._switched_in: tuple[Task, int, int] | None = None   # (task, remaining, charge)
         self._heap: list[tuple[int, int, Callable[[], None]]] = []
         self._heap_seq = 0
         self._next_tick_ns = _FOREVER_NS
@@ -489,6 +491,7 @@ class Kernel(SyncCalls):
         gen = task.gen
         handlers = self._task_handlers
         calls = 0
+        self._switched_in = None           # it ran its switch-in cost to the end
         while True:
             calls += 1
             if calls > _MAX_CALLS_PER_INSTANT:
@@ -548,8 +551,30 @@ class Kernel(SyncCalls):
             self._emit("mark", "stack_overflow", old.name)
         new.state = RUNNING
         self._emit("task_state", new.name, RUNNING)
-        new.remaining += self.config.context_switch_ns
+        cost = self.config.context_switch_ns
+        if cost:
+            cost += self._hand_on_unpaid_switch(old)
+            new.remaining += cost
+            self._switched_in = (new, new.remaining, cost)
         self.current = new
+
+    def _hand_on_unpaid_switch(self, old: Task) -> int:
+        """The switch-in cost ``old`` has not run yet, taken off it and returned.
+
+        A task switched in and switched out again before it ran its whole
+        switch cost (the hardware order's second PendSV at a release on a tick,
+        or an ISR that readies a higher task during the switch) did not make the
+        CPU cheaper: the unpaid part precedes the next task, as the PendSV
+        handlers run back to back, and ``old`` does not pay it twice.
+        """
+        entry = self._switched_in
+        if entry is None or entry[0] is not old:
+            return 0
+        unpaid = entry[2] - (entry[1] - old.remaining)
+        if unpaid <= 0:
+            return 0
+        old.remaining -= unpaid
+        return unpaid
 
     def _ready_insert(self, task: Task) -> None:
         """prvAddTaskToReadyList without the trace record."""
