@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 from network.errors import ConfigError
 from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
-    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, send_from_isr,
-    suspend, take, unlock,
+    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, resume_all,
+    send_from_isr, suspend, suspend_all, take, unlock,
 )
 from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
@@ -230,6 +230,17 @@ def test_unlock_by_a_task_that_does_not_hold_the_mutex_is_refused():
     k.create_task("owner", 2, seq(lock(m), delay(5)))
     k.create_task("thief", 1, seq(unlock(m)))
     with pytest.raises(KernelError, match="held by 'owner'"):
+        k.run_until(MS)
+
+
+@pytest.mark.parametrize("body, match", [
+    (seq(suspend_all(), delay(1)), "blocks with the scheduler suspended"),
+    (seq(resume_all()), "resume_all without suspend_all"),
+])
+def test_scheduler_suspension_misuse_is_refused(body, match):
+    k = Kernel()
+    k.create_task("t", 1, body)
+    with pytest.raises(KernelError, match=match):
         k.run_until(MS)
 
 

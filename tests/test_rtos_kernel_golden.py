@@ -17,8 +17,8 @@ import pytest
 
 from nodes.rtos import (
     DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, compute, delay, delay_until, give,
-    give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, send,
-    suspend, take, unlock,
+    give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
+    resume_all, send, suspend, suspend_all, take, unlock,
 )
 from nodes.rtos.trace import TraceEvent
 
@@ -869,6 +869,71 @@ def notify_give_counts_and_preempts(k):
         yield suspend()
     k.create_task("L", 1, once(compute(MS), notify_give("H"), notify_give("H"), notify_give("H")))
     k.create_task("H", 2, h)
+
+
+@scenario(until=3_500_000, ticks=True)
+def scheduler_suspension_pends_wakes_and_ticks(k):
+    """
+    0 D running; D blocked; H running; H blocked; L running
+    500000 sched_suspend L 1
+    1000000 isr_enter irq; sem_give s irq; isr_exit irq; tick_pended tick 1
+    2000000 tick_pended tick 2
+    2500000 sched_resume L 0; H ready; tick tick 1; tick tick 2; D ready; L ready; H running; sem_take s H
+    2700000 H blocked; D running
+    2800000 D suspended; L running; mark yielded True
+    3000000 tick tick 3
+    3300000 L suspended; idle running
+    """
+    # L suspends the scheduler from 0.5 to 2.5 ms. The ISR's give at 1 ms wakes
+    # H (P2) onto xPendingReadyList; its PendSV finds the scheduler suspended
+    # (xYieldPending, no switch). Ticks 1 and 2 only count xPendedTicks. At
+    # xTaskResumeAll H goes to its ready list, then the two pended ticks run
+    # at once (tick 2 wakes D, delayed to tick 2), and L yields: H, first in
+    # the P2 list, then D, then L with xAlreadyYielded = pdTRUE.
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+
+    def low():
+        yield compute(MS // 2)
+        yield suspend_all()
+        yield compute(2 * MS)
+        yielded = yield resume_all()
+        k.mark("yielded", yielded)
+        yield compute(MS // 2)
+        yield suspend()
+    k.create_task("L", 1, low)
+    k.create_task("H", 2, take_loop(s, 200_000))
+    k.create_task("D", 2, once(delay(2), compute(100_000)))
+    hw_at(k, MS, "irq")
+
+
+@scenario(until=2 * MS)
+def scheduler_suspension_nests_and_resume_without_yield(k):
+    """
+    0 W running; W blocked; A running; sched_suspend A 1; sched_suspend A 2; sem_give s A
+    500000 sched_resume A 1; mark yielded False; sched_resume A 0; W ready; mark yielded False
+    1000000 A ready; W running; sem_take s W; W suspended; A running
+    1500000 A suspended; idle running
+    """
+    # Calls nest: only the outer resume moves W (equal priority) to its ready
+    # list, and it does not yield (1 > 1 is false): W runs at the 1 ms slice.
+    s = k.create_binary_semaphore("s")
+
+    def a():
+        yield suspend_all()
+        yield suspend_all()
+        yield give(s)
+        yield compute(MS // 2)
+        for _ in range(2):
+            yielded = yield resume_all()
+            k.mark("yielded", yielded)
+        yield compute(MS)
+        yield suspend()
+    k.create_task("A", 1, a)
+    k.create_task("W", 1, once(take(s)))
 
 
 def _table2_first_jobs(k):

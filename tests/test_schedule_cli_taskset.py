@@ -1,5 +1,8 @@
 """Task sets with bodies: semaphores between tasks, mutex blocking in the RTA."""
 
+import pytest
+
+from network.errors import ConfigError
 from nodes.rtos.analysis import analyse
 from nodes.rtos.taskset import analyse_taskset, parse_taskset, run_taskset, trace_header
 
@@ -45,3 +48,33 @@ def test_mutex_blocking_is_in_the_bound():
     assert max(hi.responses_ns) > 500_000  # hi was blocked by lo at least once
     assert max(hi.responses_ns) <= rta["hi"].rta_ns
     assert any(ev.kind == "priority" and ev.name == "lo" for ev in events)  # inheritance happened
+
+
+def test_scheduler_suspension_blocks_every_higher_task_and_is_in_the_bound():
+    taskset = parse_taskset({
+        "kernel": {"tick_hz": 1000},
+        "task": [
+            {"name": "hi", "priority": 3, "period_ms": 4, "wcet_us": 100, "offset_ms": 1.5},
+            {"name": "lo", "priority": 1, "offset_ms": 0.5,
+             "body": [{"suspend_all": True}, {"compute_us": 1500}, {"resume_all": True}, {"delay_ms": 3}]},
+        ],
+    }, "lock")
+    rta = analyse_taskset(taskset)
+    # hi: C = 100 µs, B = lo's 1.5 ms with the scheduler suspended (no mutex needed)
+    assert rta["hi"].rta_ns == 100_000 + 1_500_000
+    header, events = run_taskset(taskset, 200 * MS)
+    hi = analyse(header, events).tasks["hi"]
+    assert max(hi.responses_ns) > 1_000_000  # released inside lo's section at least once
+    assert max(hi.responses_ns) <= rta["hi"].rta_ns
+    assert any(ev.kind == "tick_pended" for ev in events)
+
+
+@pytest.mark.parametrize("body, match", [
+    ([{"suspend_all": True}, {"delay_ms": 1}, {"resume_all": True}], "delay with the scheduler suspended"),
+    ([{"compute_us": 10}, {"resume_all": True}], "resume_all without"),
+    ([{"suspend_all": True}, {"compute_us": 10}], "without its resume_all"),
+    ([{"suspend_all": 1}, {"compute_us": 10}, {"resume_all": True}], "suspend_all = true"),
+])
+def test_scheduler_suspension_steps_are_checked(body, match):
+    with pytest.raises(ConfigError, match=match):
+        parse_taskset({"task": [{"name": "t", "priority": 1, "body": body}]}, "bad")

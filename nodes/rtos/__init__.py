@@ -13,8 +13,8 @@ from .objects import (
 )
 from .syscalls import (
     PORT_MAX_DELAY, DelayUntilRef, compute, delay, delay_until, give, give_from_isr,
-    job_end, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, send,
-    send_from_isr, suspend, take, unlock,
+    job_end, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, resume_all,
+    send, send_from_isr, suspend, suspend_all, take, unlock,
 )
 from .timers import PeriodicTimer
 from .trace import TraceEvent, read_trace, write_trace
@@ -25,5 +25,6 @@ __all__ = [
     "Mutex", "PeriodicTimer", "Queue", "Semaphore", "Task", "TraceEvent", "compute", "delay",
     "delay_until", "give", "give_from_isr", "job_end", "lock", "notify_give",
     "notify_give_from_isr", "notify_take", "read_trace", "receive",
-    "resume", "send", "send_from_isr", "suspend", "take", "unlock", "write_trace",
+    "resume", "resume_all", "send", "send_from_isr", "suspend", "suspend_all", "take", "unlock",
+    "write_trace",
 ]

@@ -63,6 +63,7 @@ from .objects import (
 )
 from .ready_list import ReadyList
 from .sync import SyncCalls
+from .sched_lock import SchedulerLockCalls
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
     NotifyGiveFromIsr, NotifyTake, Receive, Resume, Send, SendFromIsr, Suspend, Take, compute,
@@ -88,7 +89,7 @@ def _kib(n_bytes: int) -> str:
     return f"{n_bytes / 1024:g} KiB"
 
 
-class Kernel(SyncCalls):
+class Kernel(SyncCalls, SchedulerLockCalls):
     """The kernel and its virtual CPU. See the module docstring for the rules;
     the semaphore, queue and mutex calls are in sync.py."""
 
@@ -118,6 +119,7 @@ class Kernel(SyncCalls):
         self._yield_pending = False                # xYieldPending
         self._task_handlers = {
             Compute: self._t_compute, Take: self._t_take, Give: self._t_give,
+            **self._sched_lock_calls(),
             Delay: self._t_delay, DelayUntil: self._t_delay_until, Send: self._t_send,
             Receive: self._t_receive, Suspend: self._t_suspend, Resume: self._t_resume,
             JobEnd: self._t_job_end, NotifyGive: self._t_notify_give,
@@ -420,6 +422,9 @@ class Kernel(SyncCalls):
 
     def _increment_tick(self) -> None:
         """tasks.c xTaskIncrementTick (with configUSE_PREEMPTION = 1)."""
+        if self._sched_suspended:
+            self._tick_while_suspended()
+            return
         self.tick_count = tick = self.tick_count + 1
         self._emit("tick", "tick", tick)
         cur = self.current
@@ -530,6 +535,9 @@ class Kernel(SyncCalls):
 
     def _context_switch(self) -> None:
         """PendSV: vTaskSwitchContext (taskSELECT_HIGHEST_PRIORITY_TASK)."""
+        if self._sched_suspended:
+            self._switch_while_suspended()
+            return
         self._pendsv = False
         self._yield_pending = False
         top = self._ready_mask.bit_length() - 1
@@ -600,6 +608,8 @@ class Kernel(SyncCalls):
 
     def _block(self, task: Task, wait_list: EventList | None, wake_tick: int | None) -> None:
         """vTaskPlaceOnEventList + prvAddCurrentTaskToDelayedList; then yield."""
+        if self._sched_suspended:
+            self._check_may_block(task)
         self._ready_remove(task)
         task.state = BLOCKED
         self._emit("task_state", task.name, BLOCKED)
@@ -619,7 +629,10 @@ class Kernel(SyncCalls):
         task = wait_list.pop_highest()
         task.wait_list = None
         task.delay_seq = None            # its delayed-list entry goes stale
-        self._make_ready(task)
+        if self._sched_suspended:
+            self._pend_ready(task)       # xPendingReadyList until xTaskResumeAll
+        else:
+            self._make_ready(task)
         return task.priority > self.current.priority
 
     def _wake_from_delayed_list(self, task: Task) -> None:

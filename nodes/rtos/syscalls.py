@@ -7,8 +7,8 @@ back into the generator. Code between two yields takes no virtual time; only
 ``compute`` consumes CPU.
 
 Task calls: compute, take, give, delay, delay_until, send, receive, lock, unlock,
-suspend, resume, notify_give, notify_take, job_end.  ISR calls: compute,
-give_from_isr, send_from_isr, notify_give_from_isr.
+suspend, resume, notify_give, notify_take, suspend_all, resume_all, job_end.
+ISR calls: compute, give_from_isr, send_from_isr, notify_give_from_isr.
 """
 
 from __future__ import annotations
@@ -144,6 +144,14 @@ class NotifyTake:
         self.timeout = timeout
 
 
+class SuspendAll:
+    __slots__ = ()
+
+
+class ResumeAll:
+    __slots__ = ()
+
+
 class JobEnd:
     __slots__ = ()
 
@@ -267,3 +275,18 @@ def notify_take(clear_on_exit: bool = True, timeout_ticks: int = PORT_MAX_DELAY)
 def job_end() -> JobEnd:
     """Record the end of the current job (tasks with release=None)."""
     return _JOB_END
+
+
+_SUSPEND_ALL = SuspendAll()
+_RESUME_ALL = ResumeAll()
+
+
+def suspend_all() -> SuspendAll:
+    """vTaskSuspendAll: no switch until the matching resume_all (calls nest);
+    ISRs still run, ticks are pended."""
+    return _SUSPEND_ALL
+
+
+def resume_all() -> ResumeAll:
+    """xTaskResumeAll: returns True if it yielded (xAlreadyYielded)."""
+    return _RESUME_ALL

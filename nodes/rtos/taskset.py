@@ -25,7 +25,9 @@ File layout (``axebot schedule TASKSET.toml``; ``scenarios/table2.toml`` is the 
 Body steps: ``{compute_us = N}``, ``{delay_ms = N}`` (vTaskDelay(pdMS_TO_TICKS(N)),
 at least one tick), ``{take = "sem"}`` / ``{give = "sem"}`` (binary semaphores,
 created empty), ``{lock = "mutex"}`` / ``{unlock = "mutex"}`` (mutexes with
-priority inheritance). A body with a delay is released at each wake from a delay
+priority inheritance), ``{suspend_all = true}`` / ``{resume_all = true}``
+(vTaskSuspendAll / xTaskResumeAll; balanced within the body, with no step that
+may block in between). A body with a delay is released at each wake from a delay
 (its jobs run from a wake to the next delay call); ``offset_ms`` on a body is an
 initial delay before the loop.
 
@@ -49,7 +51,9 @@ from nodes.rtos.rta import Interferer, RtaResult, RtaTask, pip_blocking_ns, resp
 NS_PER_US = 1_000
 NS_PER_MS = 1_000_000
 NS_PER_S = 1_000_000_000
-STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock")
+STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock", "suspend_all", "resume_all")
+SCHEDULER_LOCK = "(scheduler)"  # suspend_all..resume_all as a section that blocks every higher task
+BLOCKING_KINDS = ("delay", "take", "lock")  # may block: not allowed with the scheduler suspended
 TASK_KEYS = ("name", "priority", "period_ms", "wcet_us", "body", "offset_ms", "deadline_ms", "stack_bytes")
 TIMER_NVIC_PRIORITY = 5  # at configMAX_SYSCALL_INTERRUPT_PRIORITY: may call FromISR APIs
 DEFAULT_DURATION_NS = NS_PER_S
@@ -213,7 +217,22 @@ def _parse_body(body: Any, where: str, tick_hz: int) -> tuple[Step, ...]:
     if not any(s.kind in ("delay", "take") or (s.kind == "compute" and s.arg > 0) for s in steps):
         raise ConfigError(f"{where}: a body must consume time or block (compute_us > 0, delay_ms or take); "
                           "otherwise it loops forever at one instant")
+    _check_scheduler_lock(steps, where)
     return tuple(steps)
+
+
+def _check_scheduler_lock(steps: list[Step], where: str) -> None:
+    """suspend_all/resume_all balanced in one pass of the body, nothing blocking between."""
+    depth = 0
+    for i, step in enumerate(steps):
+        depth += (step.kind == "suspend_all") - (step.kind == "resume_all")
+        if depth < 0:
+            raise ConfigError(f"{where}[{i}]: resume_all without an earlier suspend_all")
+        if depth and step.kind in BLOCKING_KINDS:
+            raise ConfigError(f"{where}[{i}]: {step.kind} with the scheduler suspended (FreeRTOS "
+                              "asserts: a task must not block between suspend_all and resume_all)")
+    if depth:
+        raise ConfigError(f"{where}: {depth} suspend_all without its resume_all in the body")
 
 
 def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
@@ -226,6 +245,10 @@ def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
             raise ConfigError(f"{at}.delay_ms: {ms!r} ms is less than one tick ({1000 / tick_hz:g} ms at "
                               f"tick_hz={tick_hz}); use at least one tick")
         return Step("delay", ticks)
+    if kind in ("suspend_all", "resume_all"):
+        if value is not True:
+            raise ConfigError(f"{at}.{kind}: write {{{kind} = true}}")
+        return Step(kind, SCHEDULER_LOCK)
     if not isinstance(value, str) or not value:
         raise ConfigError(f"{at}.{kind}: expected the name of a {'mutex' if kind in ('lock', 'unlock') else 'semaphore'}")
     return Step(kind, value)
@@ -317,17 +340,20 @@ def min_inter_release_ns(task: TaskSpec, tick_ns: int) -> int | None:
 
 
 def _critical_sections(task: TaskSpec, tick_ns: int) -> list[tuple[str, int]]:
-    """``(mutex, length_ns)`` for each lock..unlock in the body (delays inside count in full)."""
+    """``(mutex, length_ns)`` for each lock..unlock in the body (delays inside count in full),
+    and ``(SCHEDULER_LOCK, length_ns)`` for each outermost suspend_all..resume_all."""
     held: dict[str, int] = {}
     out = []
+    depth = 0
     for step in task.body or ():
-        if step.kind == "lock":
+        if step.kind == "lock" or (step.kind == "suspend_all" and not depth):
             held[step.arg] = 0
-        elif step.kind == "unlock" and step.arg in held:
+        elif (step.kind == "unlock" or (step.kind == "resume_all" and depth == 1)) and step.arg in held:
             out.append((step.arg, held.pop(step.arg)))
         elif step.kind in ("compute", "delay"):
             cost = step.arg if step.kind == "compute" else step.arg * tick_ns
             held = {m: t + cost for m, t in held.items()}
+        depth += (step.kind == "suspend_all") - (step.kind == "resume_all")
     return out
 
 
@@ -336,6 +362,8 @@ def _blocking_ns(task: TaskSpec, taskset: TaskSet) -> int:
     for other in taskset.tasks:
         for mutex, _ in _critical_sections(other, taskset.tick_ns):
             ceilings[mutex] = max(ceilings.get(mutex, 0), other.priority)
+    if SCHEDULER_LOCK in ceilings:     # no task runs while the scheduler is suspended
+        ceilings[SCHEDULER_LOCK] = max(t.priority for t in taskset.tasks)
     lower = [(o.name, m, ceilings[m], length) for o in taskset.tasks if o.priority < task.priority
              for m, length in _critical_sections(o, taskset.tick_ns)]
     return pip_blocking_ns(task.priority, lower)
@@ -451,6 +479,8 @@ def _body_fn(task: TaskSpec, sems: dict[str, Any], mutexes: dict[str, Any], task
         "give": lambda arg: rtos.give(sems[arg]),
         "lock": lambda arg: rtos.lock(mutexes[arg]),
         "unlock": lambda arg: rtos.unlock(mutexes[arg]),
+        "suspend_all": lambda arg: rtos.suspend_all(),
+        "resume_all": lambda arg: rtos.resume_all(),
     }
 
     def body():

@@ -22,6 +22,9 @@ kind                name                 arg
                                          tick handler has a cost (tick_isr_ns > 0)
 ``isr_exit``        isr                  None (traceISR_EXIT)
 ``tick``            "tick"               tick count after the increment
+``tick_pended``     "tick"               xPendedTicks: a tick while the scheduler is suspended
+``sched_suspend``   task                 nesting depth after vTaskSuspendAll
+``sched_resume``    task                 nesting depth after xTaskResumeAll
 ``sem_give``        semaphore/queue      giver (task or isr name)
 ``sem_give_failed`` semaphore/queue      giver (queue full: traceQUEUE_SEND_FROM_ISR_FAILED)
 ``sem_take``        semaphore/queue      taker
