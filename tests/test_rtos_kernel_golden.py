@@ -18,7 +18,8 @@ import pytest
 from nodes.rtos import (
     DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, compute, delay, delay_until, give,
     give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
-    resume_all, send, suspend, suspend_all, take, unlock,
+    resume_all, send, suspend, suspend_all, take, timer_change_period, timer_reset_from_isr,
+    timer_start, timer_stop, unlock,
 )
 from nodes.rtos.trace import TraceEvent
 
@@ -934,6 +935,72 @@ def scheduler_suspension_nests_and_resume_without_yield(k):
         yield suspend()
     k.create_task("A", 1, a)
     k.create_task("W", 1, once(take(s)))
+
+
+@scenario(until=8 * MS, timer_task_priority=3)
+def software_timer_auto_reload_change_period_stop(k):
+    """
+    0 TmrSvc running; TmrSvc blocked; T running
+    500000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink start; TmrSvc blocked; T running; mark started True
+    2000000 TmrSvc ready; T ready; TmrSvc running; timer_expired blink 1
+    2100000 TmrSvc blocked; T running
+    3600000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink change_period; TmrSvc blocked; T running
+    6000000 TmrSvc ready; T ready; TmrSvc running; timer_expired blink 2
+    6100000 TmrSvc blocked; T running
+    6700000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink stop; TmrSvc blocked; T running; T suspended; idle running
+    """
+    # The daemon (P3, created after idle: it starts first) waits on TmrQ with
+    # no timer active. xTimerStart at 0.5 ms (tick 0) preempts T and sets the
+    # expiry to tick 0 + 2; the daemon waits 2 ticks. At tick 2 it runs the
+    # callback (100 us) and reloads at 4. xTimerChangePeriod(3) at 3.6 ms
+    # (tick 3) re-inserts at 3 + 3 = 6, so tick 4 passes. The stop at 6.7 ms
+    # (T: 3 ms of compute less the two preemptions) leaves no active timer.
+    def tick_work(timer):
+        yield compute(100_000)
+    blink = k.create_timer("blink", period_ticks=2, auto_reload=True, callback=tick_work)
+
+    def t():
+        yield compute(MS // 2)
+        ok = yield timer_start(blink)
+        k.mark("started", ok)
+        yield compute(3 * MS)
+        yield timer_change_period(blink, 3)
+        yield compute(3 * MS)
+        yield timer_stop(blink)
+        yield suspend()
+    k.create_task("T", 1, t)
+
+
+@scenario(until=6 * MS, timer_task_priority=2)
+def software_timer_catch_up_and_one_shot_from_isr(k):
+    """
+    0 H running
+    2500000 H suspended; TmrSvc running; sem_take TmrQ TmrSvc; timer_command fast start; timer_expired fast 1
+    2550000 timer_expired fast 2
+    2600000 TmrSvc blocked; idle running
+    3000000 TmrSvc ready; idle ready; TmrSvc running; timer_expired fast 3
+    3050000 sem_give TmrQ TmrSvc; sem_take TmrQ TmrSvc; timer_command fast stop; TmrSvc blocked; idle running
+    3500000 isr_enter irq; sem_give TmrQ irq; TmrSvc ready; isr_exit irq; idle ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command once reset; TmrSvc blocked; idle running
+    5000000 TmrSvc ready; idle ready; TmrSvc running; timer_expired once 1; TmrSvc blocked; idle running
+    """
+    # "fast" (1 tick, auto-reload) is started before the scheduler (command
+    # tick 0); H (P3) keeps the daemon (P2) out until 2.5 ms (tick 2). The start
+    # command then finds expiry 1 and 2 passed: two callbacks at once
+    # (prvInsertTimerInActiveList + prvReloadTimer), next expiry 3. The third
+    # callback stops its own timer through the queue. xTimerResetFromISR at
+    # 3.5 ms (tick 3) arms the one-shot "once" for tick 5; it has no callback.
+    def fast_work(timer):
+        yield compute(50_000)
+        if timer.expired_count == 3:
+            yield timer_stop(timer)
+    k.create_task("H", 3, once(compute(5 * MS // 2)))
+    k.create_timer("fast", period_ticks=1, callback=fast_work, start=True)
+    one_shot = k.create_timer("once", period_ticks=2, auto_reload=False)
+
+    def isr():
+        yield timer_reset_from_isr(one_shot)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, 3_500_000, "irq")
 
 
 def _table2_first_jobs(k):

@@ -78,3 +78,49 @@ def test_scheduler_suspension_blocks_every_higher_task_and_is_in_the_bound():
 def test_scheduler_suspension_steps_are_checked(body, match):
     with pytest.raises(ConfigError, match=match):
         parse_taskset({"task": [{"name": "t", "priority": 1, "body": body}]}, "bad")
+
+
+def test_software_timer_callbacks_run_in_the_timer_task_and_interfere_in_the_bound():
+    taskset = parse_taskset({
+        "kernel": {"tick_hz": 1000, "timer_task_priority": 4},
+        "timer": [{"name": "blink", "period_ms": 5, "callback": [{"compute_us": 300}]}],
+        "task": [{"name": "bg", "priority": 1, "period_ms": 10, "wcet_us": 1000, "offset_ms": 4.8}],
+    }, "timer")
+    rta = analyse_taskset(taskset)
+    # bg: C = 1 ms plus one 300 µs callback of the timer service (P4) in its window
+    assert rta["bg"].rta_ns == 1_300_000 and rta["TmrSvc:blink"].rta_ns == 300_000
+    header, events = run_taskset(taskset, 100 * MS)
+    assert max(analyse(header, events).tasks["bg"].responses_ns) == 1_300_000  # released 0.2 ms before a callback
+    expiries = [ev.t_ns for ev in events if ev.kind == "timer_expired"]
+    assert expiries[:3] == [5 * MS, 10 * MS, 15 * MS] and len(expiries) == 19
+
+
+def test_timer_commands_from_a_task_and_a_callback_giving_a_semaphore():
+    taskset = parse_taskset({
+        "kernel": {"tick_hz": 1000, "timer_task_priority": 3},
+        "timer": [{"name": "kick", "period_ms": 2, "auto_reload": False, "start": False,
+                   "callback": [{"compute_us": 50}, {"give": "kicked"}]}],
+        "task": [
+            {"name": "starter", "priority": 2, "body": [{"compute_us": 100}, {"timer_reset": "kick"},
+                                                         {"delay_ms": 10}]},
+            {"name": "worker", "priority": 1, "body": [{"take": "kicked"}, {"compute_us": 200}]},
+        ],
+    }, "kick")
+    header, events = run_taskset(taskset, 50 * MS)
+    worker = analyse(header, events).tasks["worker"]
+    # starter resets the one-shot at 0.1, 10, 20, 30, 40 ms (ticks 0, 10, ...): it expires 2 ticks later
+    assert [ev.t_ns for ev in events if ev.kind == "timer_expired"] == [2 * MS, 12 * MS, 22 * MS, 32 * MS, 42 * MS]
+    # released by the callback's give, after its 50 µs: the worker's job is its own 200 µs
+    assert [job.release_ns for job in worker.jobs][:2] == [2_050_000, 12_050_000]
+    assert worker.releases == 5 and max(worker.responses_ns) == 200_000
+    rta = analyse_taskset(taskset)
+    assert rta["TmrSvc:kick"].rta_ns is None and rta["worker"].rta_ns is None
+
+
+def test_timer_steps_are_checked():
+    with pytest.raises(ConfigError, match="no \\[\\[timer\\]\\] defines"):
+        parse_taskset({"task": [{"name": "t", "priority": 1,
+                                 "body": [{"timer_start": "nope"}, {"delay_ms": 1}]}]}, "bad")
+    with pytest.raises(ConfigError, match="must not block"):
+        parse_taskset({"timer": [{"name": "x", "period_ms": 1, "callback": [{"delay_ms": 1}]}],
+                       "task": [{"name": "t", "priority": 1, "body": [{"delay_ms": 1}]}]}, "bad")

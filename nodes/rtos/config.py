@@ -51,6 +51,11 @@ class KernelConfig:
                              True: the emulator's former order, SysTick (and every
                              other exception) first, PendSV last, so a switch sees
                              the tick's effects.
+    timer_task_priority      configTIMER_TASK_PRIORITY of the timer service task "Tmr Svc"
+                             (created only if the firmware creates a software timer or
+                             pends a function call); must be below max_priorities then.
+    timer_queue_length       configTIMER_QUEUE_LENGTH: the timer command queue "TmrQ".
+    timer_task_stack_bytes   configTIMER_TASK_STACK_DEPTH of the timer service task, in bytes.
     """
 
     tick_hz: int = 1000
@@ -68,11 +73,15 @@ class KernelConfig:
     idle_should_yield: bool = True
     max_syscall_nvic_priority: int = 5
     tick_before_pendsv: bool = False
+    timer_task_priority: int = 7
+    timer_queue_length: int = 10
+    timer_task_stack_bytes: int = 512
 
     def __post_init__(self) -> None:
         for name in ("tick_hz", "context_switch_ns", "tick_isr_ns", "isr_entry_ns",
                      "isr_exit_ns", "sram_bytes", "kernel_heap_overhead_bytes",
-                     "idle_stack_bytes", "max_priorities", "max_syscall_nvic_priority"):
+                     "idle_stack_bytes", "max_priorities", "max_syscall_nvic_priority",
+                     "timer_task_priority", "timer_queue_length", "timer_task_stack_bytes"):
             value = getattr(self, name)
             if type(value) is not int or value < 0:
                 raise ConfigError(f"kernel {name}={value!r}: must be a non-negative integer")
@@ -82,6 +91,8 @@ class KernelConfig:
                 "nanoseconds; use a rate that divides 1e9 (e.g. 100, 250, 500, 1000)")
         if self.max_priorities < 1:
             raise ConfigError("kernel max_priorities must be at least 1 (the idle priority)")
+        if self.timer_queue_length < 1:
+            raise ConfigError("kernel timer_queue_length must be at least 1 (configTIMER_QUEUE_LENGTH)")
 
     @property
     def tick_period_ns(self) -> int:

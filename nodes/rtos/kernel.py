@@ -64,6 +64,7 @@ from .objects import (
 from .ready_list import ReadyList
 from .sync import SyncCalls
 from .sched_lock import SchedulerLockCalls
+from .soft_timers import SoftwareTimerCalls
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
     NotifyGiveFromIsr, NotifyTake, Receive, Resume, Send, SendFromIsr, Suspend, Take, compute,
@@ -89,7 +90,7 @@ def _kib(n_bytes: int) -> str:
     return f"{n_bytes / 1024:g} KiB"
 
 
-class Kernel(SyncCalls, SchedulerLockCalls):
+class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls):
     """The kernel and its virtual CPU. See the module docstring for the rules;
     the semaphore, queue and mutex calls are in sync.py."""
 
@@ -119,7 +120,7 @@ class Kernel(SyncCalls, SchedulerLockCalls):
         self._yield_pending = False                # xYieldPending
         self._task_handlers = {
             Compute: self._t_compute, Take: self._t_take, Give: self._t_give,
-            **self._sched_lock_calls(),
+            **self._sched_lock_calls(), **self._timer_calls(),
             Delay: self._t_delay, DelayUntil: self._t_delay_until, Send: self._t_send,
             Receive: self._t_receive, Suspend: self._t_suspend, Resume: self._t_resume,
             JobEnd: self._t_job_end, NotifyGive: self._t_notify_give,
@@ -302,6 +303,8 @@ class Kernel(SyncCalls, SchedulerLockCalls):
             raise ConfigError(f"task name {IDLE_NAME!r} is reserved for the idle task")
         self._tasks[IDLE_NAME] = idle
         self._add_new_task(idle)
+        if self._timer_service is not None:
+            self._create_timer_task()     # xTimerCreateTimerTask, after the idle task
         self.started = True
         self._next_tick_ns = self.now_ns + self.tick_period_ns
         cur = self.current

@@ -27,9 +27,20 @@ at least one tick), ``{take = "sem"}`` / ``{give = "sem"}`` (binary semaphores,
 created empty), ``{lock = "mutex"}`` / ``{unlock = "mutex"}`` (mutexes with
 priority inheritance), ``{suspend_all = true}`` / ``{resume_all = true}``
 (vTaskSuspendAll / xTaskResumeAll; balanced within the body, with no step that
-may block in between). A body with a delay is released at each wake from a delay
+may block in between), ``{timer_start = "t"}`` / ``{timer_stop = "t"}`` /
+``{timer_reset = "t"}`` / ``{timer_change_period = {name = "t", period_ms = N}}``
+(commands to the timer service task, no wait). A body with a delay is released at each wake from a delay
 (its jobs run from a wake to the next delay call); ``offset_ms`` on a body is an
 initial delay before the loop.
+
+A software timer (xTimerCreate; its callback runs in the timer service task)::
+
+    [[timer]]
+    name = "blink"
+    period_ms = 100
+    auto_reload = true       # optional, default true
+    start = true             # optional, default true: xTimerStart before the scheduler
+    callback = [{compute_us = 50}, {give = "sem"}]   # steps that do not block
 
 Validation happens here, at the edge: an unknown key, a wrong type or an
 inconsistent task raises :class:`~network.errors.ConfigError` naming the key.
@@ -51,7 +62,10 @@ from nodes.rtos.rta import Interferer, RtaResult, RtaTask, pip_blocking_ns, resp
 NS_PER_US = 1_000
 NS_PER_MS = 1_000_000
 NS_PER_S = 1_000_000_000
-STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock", "suspend_all", "resume_all")
+TIMER_STEP_KINDS = ("timer_start", "timer_stop", "timer_reset", "timer_change_period")
+STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock", "suspend_all", "resume_all",
+              *TIMER_STEP_KINDS)
+TIMER_KEYS = ("name", "period_ms", "auto_reload", "start", "callback")
 SCHEDULER_LOCK = "(scheduler)"  # suspend_all..resume_all as a section that blocks every higher task
 BLOCKING_KINDS = ("delay", "take", "lock")  # may block: not allowed with the scheduler suspended
 TASK_KEYS = ("name", "priority", "period_ms", "wcet_us", "body", "offset_ms", "deadline_ms", "stack_bytes")
@@ -85,9 +99,21 @@ class TaskSpec:
 
 
 @dataclass(frozen=True)
+class TimerSpec:
+    """A software timer (xTimerCreate): its callback runs in the timer service task."""
+
+    name: str
+    period_ticks: int
+    auto_reload: bool = True
+    start: bool = True
+    callback: tuple[Step, ...] = ()
+
+
+@dataclass(frozen=True)
 class TaskSet:
     kernel: dict[str, Any]
     tasks: tuple[TaskSpec, ...]
+    timers: tuple[TimerSpec, ...] = ()
 
     @property
     def tick_hz(self) -> int:
@@ -98,16 +124,19 @@ class TaskSet:
         return NS_PER_S // self.tick_hz
 
     def semaphores(self) -> list[str]:
-        return _names_of(self.tasks, ("take", "give"))
+        return _names_of(self._step_lists(), ("take", "give"))
 
     def mutexes(self) -> list[str]:
-        return _names_of(self.tasks, ("lock", "unlock"))
+        return _names_of(self._step_lists(), ("lock", "unlock"))
+
+    def _step_lists(self) -> list[tuple[Step, ...]]:
+        return [t.body or () for t in self.tasks] + [t.callback for t in self.timers]
 
 
-def _names_of(tasks: tuple[TaskSpec, ...], kinds: tuple[str, ...]) -> list[str]:
+def _names_of(step_lists: list[tuple[Step, ...]], kinds: tuple[str, ...]) -> list[str]:
     names: list[str] = []
-    for task in tasks:
-        for step in task.body or ():
+    for steps in step_lists:
+        for step in steps:
             if step.kind in kinds and step.arg not in names:
                 names.append(step.arg)
     return names
@@ -136,7 +165,7 @@ def kernel_config_keys() -> tuple[str, ...]:
 
 
 def parse_taskset(data: dict[str, Any], where: str) -> TaskSet:
-    check_keys(data, ("kernel", "task", "name", "description"), where)
+    check_keys(data, ("kernel", "task", "timer", "name", "description"), where)
     kernel = data.get("kernel", {})
     if not isinstance(kernel, dict):
         raise ConfigError(f"{where}: [kernel] must be a table")
@@ -155,21 +184,28 @@ def parse_taskset(data: dict[str, Any], where: str) -> TaskSet:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise ConfigError(f"{where}: task name {dupes[0]!r} is used twice; names must be unique")
-    taskset = TaskSet(dict(kernel), tasks)
+    timers = _parse_timers(data.get("timer", []), where, tick_hz)
+    taskset = TaskSet(dict(kernel), tasks, timers)
+    _check_timer_names(taskset, where)
     clash = set(taskset.semaphores()) & set(taskset.mutexes())
     if clash:
         raise ConfigError(f"{where}: {sorted(clash)[0]!r} is used both as a semaphore and as a mutex")
     return taskset
 
 
-def _parse_task(entry: Any, where: str, tick_hz: int) -> TaskSpec:
+def _named_entry(entry: Any, keys: tuple[str, ...], where: str, what: str) -> tuple[str, str]:
+    """Check a [[task]] / [[timer]] table; its name and the ``where`` that names it."""
     if not isinstance(entry, dict):
         raise ConfigError(f"{where}: must be a table")
-    check_keys(entry, TASK_KEYS, where)
+    check_keys(entry, keys, where)
     name = entry.get("name")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}: needs a name (a non-empty string)")
-    where = f"{where.rsplit(':', 1)[0]}: task {name!r}"
+    return name, f"{where.rsplit(':', 1)[0]}: {what} {name!r}"
+
+
+def _parse_task(entry: Any, where: str, tick_hz: int) -> TaskSpec:
+    name, where = _named_entry(entry, TASK_KEYS, where, "task")
     if "priority" not in entry:
         raise ConfigError(f"{where}: needs a priority (integer, higher is more urgent)")
     priority = int(require_number(entry["priority"], f"{where}.priority", minimum=0, integer=True))
@@ -206,14 +242,7 @@ def _ns(entry: dict[str, Any], key: str, scale: int, where: str, *, default: Any
 def _parse_body(body: Any, where: str, tick_hz: int) -> tuple[Step, ...]:
     if not isinstance(body, list) or not body:
         raise ConfigError(f"{where}: must be a non-empty list of steps like {{compute_us = 100}}")
-    steps = []
-    for i, raw in enumerate(body):
-        at = f"{where}[{i}]"
-        if not isinstance(raw, dict) or len(raw) != 1:
-            raise ConfigError(f"{at}: each step is a table with one key, one of {', '.join(STEP_KINDS)}")
-        check_keys(raw, STEP_KINDS, at)
-        (kind, value), = raw.items()
-        steps.append(_parse_step(kind, value, at, tick_hz))
+    steps = [_parse_one_step(raw, f"{where}[{i}]", tick_hz) for i, raw in enumerate(body)]
     if not any(s.kind in ("delay", "take") or (s.kind == "compute" and s.arg > 0) for s in steps):
         raise ConfigError(f"{where}: a body must consume time or block (compute_us > 0, delay_ms or take); "
                           "otherwise it loops forever at one instant")
@@ -235,23 +264,81 @@ def _check_scheduler_lock(steps: list[Step], where: str) -> None:
         raise ConfigError(f"{where}: {depth} suspend_all without its resume_all in the body")
 
 
+def _parse_one_step(raw: Any, at: str, tick_hz: int) -> Step:
+    if not isinstance(raw, dict) or len(raw) != 1:
+        raise ConfigError(f"{at}: each step is a table with one key, one of {', '.join(STEP_KINDS)}")
+    check_keys(raw, STEP_KINDS, at)
+    (kind, value), = raw.items()
+    return _parse_step(kind, value, at, tick_hz)
+
+
 def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
     if kind == "compute_us":
         return Step("compute", round(require_number(value, f"{at}.compute_us", minimum=0) * NS_PER_US))
     if kind == "delay_ms":
-        ms = require_number(value, f"{at}.delay_ms", minimum=0)
-        ticks = int(ms * tick_hz // 1000)  # pdMS_TO_TICKS truncates
-        if ticks < 1:
-            raise ConfigError(f"{at}.delay_ms: {ms!r} ms is less than one tick ({1000 / tick_hz:g} ms at "
-                              f"tick_hz={tick_hz}); use at least one tick")
-        return Step("delay", ticks)
+        return Step("delay", _ticks_of(value, f"{at}.delay_ms", tick_hz))
+    if kind == "timer_change_period":
+        if not isinstance(value, dict):
+            raise ConfigError(f"{at}.{kind}: write {{{kind} = {{name = \"timer\", period_ms = N}}}}")
+        check_keys(value, ("name", "period_ms"), f"{at}.{kind}")
+        if not isinstance(value.get("name"), str) or "period_ms" not in value:
+            raise ConfigError(f"{at}.{kind}: needs name (a timer) and period_ms")
+        return Step(kind, (value["name"], _ticks_of(value["period_ms"], f"{at}.{kind}.period_ms", tick_hz)))
     if kind in ("suspend_all", "resume_all"):
         if value is not True:
             raise ConfigError(f"{at}.{kind}: write {{{kind} = true}}")
         return Step(kind, SCHEDULER_LOCK)
     if not isinstance(value, str) or not value:
-        raise ConfigError(f"{at}.{kind}: expected the name of a {'mutex' if kind in ('lock', 'unlock') else 'semaphore'}")
+        what = {"lock": "mutex", "unlock": "mutex"}.get(kind, "timer" if kind in TIMER_STEP_KINDS else "semaphore")
+        raise ConfigError(f"{at}.{kind}: expected the name of a {what}")
     return Step(kind, value)
+
+
+def _ticks_of(value: Any, at: str, tick_hz: int) -> int:
+    """pdMS_TO_TICKS (truncating), at least one tick."""
+    ms = require_number(value, at, minimum=0)
+    ticks = int(ms * tick_hz // 1000)
+    if ticks < 1:
+        raise ConfigError(f"{at}: {ms!r} ms is less than one tick ({1000 / tick_hz:g} ms at "
+                          f"tick_hz={tick_hz}); use at least one tick")
+    return ticks
+
+
+def _parse_timers(entries: Any, where: str, tick_hz: int) -> tuple[TimerSpec, ...]:
+    if not isinstance(entries, list):
+        raise ConfigError(f"{where}: [[timer]] entries must be tables")
+    return tuple(_parse_timer(entry, f"{where}: timer[{i}]", tick_hz) for i, entry in enumerate(entries))
+
+
+def _parse_timer(entry: Any, where: str, tick_hz: int) -> TimerSpec:
+    name, where = _named_entry(entry, TIMER_KEYS, where, "timer")
+    if "period_ms" not in entry:
+        raise ConfigError(f"{where}: needs period_ms")
+    flags = {}
+    for key in ("auto_reload", "start"):
+        flags[key] = entry.get(key, True)
+        if not isinstance(flags[key], bool):
+            raise ConfigError(f"{where}.{key}: must be true or false")
+    raw = entry.get("callback", [])
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}.callback: must be a list of steps like {{compute_us = 50}}")
+    callback = tuple(_parse_one_step(step, f"{where}.callback[{i}]", tick_hz) for i, step in enumerate(raw))
+    for i, step in enumerate(callback):
+        if step.kind in BLOCKING_KINDS + ("suspend_all", "resume_all"):
+            raise ConfigError(f"{where}.callback[{i}]: {step.kind} in a timer callback (callbacks run in "
+                              "the timer service task and must not block)")
+    return TimerSpec(name, _ticks_of(entry["period_ms"], f"{where}.period_ms", tick_hz), callback=callback,
+                     **flags)
+
+
+def _check_timer_names(taskset: TaskSet, where: str) -> None:
+    known = {t.name for t in taskset.timers}
+    for steps in taskset._step_lists():
+        for step in steps:
+            if step.kind in TIMER_STEP_KINDS:
+                name = step.arg[0] if step.kind == "timer_change_period" else step.arg
+                if name not in known:
+                    raise ConfigError(f"{where}: {step.kind} names timer {name!r}, which no [[timer]] defines")
 
 
 # --------------------------------------------------------------------------- header
@@ -396,9 +483,33 @@ def interferers(taskset: TaskSet) -> list[Interferer]:
     return [x for x in out if x.cost_ns > 0]
 
 
+def _timer_rta_tasks(taskset: TaskSet) -> list[RtaTask]:
+    """Each timer's callback as a task of the timer service's priority.
+
+    A timer no step commands and that starts with the scheduler expires every
+    period from tick 0 (a one-shot only once: its period is a safe minimum
+    inter-release time); a timer that tasks or callbacks start, stop or reset
+    has no arrival model here, so neither have the tasks below the service.
+    """
+    from nodes.rtos.config import KernelConfig
+    from nodes.rtos.soft_timers import TIMER_TASK_NAME
+
+    priority = int(taskset.kernel.get("timer_task_priority", KernelConfig.timer_task_priority))
+    commanded = {step.arg[0] if step.kind == "timer_change_period" else step.arg
+                 for steps in taskset._step_lists() for step in steps if step.kind in TIMER_STEP_KINDS}
+    out = []
+    for spec in taskset.timers:
+        arrives = spec.start and spec.name not in commanded
+        out.append(RtaTask(f"{TIMER_TASK_NAME}:{spec.name}", priority,
+                           sum(s.arg for s in spec.callback if s.kind == "compute"),
+                           spec.period_ticks * taskset.tick_ns if arrives else None))
+    return out
+
+
 def analyse_taskset(taskset: TaskSet) -> dict[str, RtaResult]:
-    """The RTA bound of every task (``rta_ns=None`` where the analysis does not apply)."""
-    model = [_rta_task(t, taskset) for t in taskset.tasks]
+    """The RTA bound of every task (``rta_ns=None`` where the analysis does not apply),
+    and of each timer's callback as ``TmrSvc:<timer>``."""
+    model = [_rta_task(t, taskset) for t in taskset.tasks] + _timer_rta_tasks(taskset)
     results = response_times(model, interferers(taskset),
                              context_switch_ns=int(taskset.kernel.get("context_switch_ns", 0)),
                              time_slicing=bool(taskset.kernel.get("time_slicing", True)),
@@ -428,15 +539,19 @@ def build_kernel(taskset: TaskSet):
     from nodes import rtos
 
     kernel = rtos.Kernel(rtos.KernelConfig(**taskset.kernel))
-    sems = {name: kernel.create_binary_semaphore(name) for name in taskset.semaphores()}
-    mutexes = {name: kernel.create_mutex(name) for name in taskset.mutexes()}
+    objects = {name: kernel.create_binary_semaphore(name) for name in taskset.semaphores()}
+    objects.update((name, kernel.create_mutex(name)) for name in taskset.mutexes())
+    calls = _step_calls(objects)
+    for spec in taskset.timers:
+        objects[spec.name] = kernel.create_timer(spec.name, spec.period_ticks, spec.auto_reload,
+                                                 _callback_fn(spec, calls), start=spec.start)
     for task in taskset.tasks:
         extra = {"stack_bytes": task.stack_bytes} if task.stack_bytes else {}
         if task.is_periodic:
             _add_periodic(kernel, task, extra)
         else:
-            kernel.create_task(task.name, task.priority, body=_body_fn(task, sems, mutexes, taskset),
-                               release=_body_release(task, sems), **extra)
+            kernel.create_task(task.name, task.priority, body=_body_fn(task, calls, taskset),
+                               release=_body_release(task, objects), **extra)
     return kernel
 
 
@@ -460,28 +575,39 @@ def _add_periodic(kernel, task: TaskSpec, extra: dict[str, Any]) -> None:
     rtos.PeriodicTimer(kernel, isr_name, period_ns=task.period_ns, offset_ns=task.offset_ns, isr=isr_name)
 
 
-def _body_release(task: TaskSpec, sems: dict[str, Any]):
+def _body_release(task: TaskSpec, objects: dict[str, Any]):
     kind = release_kind(task)
     if kind == "take":
-        return sems[(task.body or ())[0].arg]
+        return objects[(task.body or ())[0].arg]
     return kind
 
 
-def _body_fn(task: TaskSpec, sems: dict[str, Any], mutexes: dict[str, Any], taskset: TaskSet):
+def _step_calls(objects: dict[str, Any]) -> dict[str, Any]:
+    """Step kind -> a function of the step's argument building the kernel call.
+    Timers are looked up when the step runs (they are created after this table)."""
+    from nodes import rtos
+
+    return {
+        "compute": lambda arg: rtos.compute(arg),
+        "delay": lambda arg: rtos.delay(arg),
+        "take": lambda arg: rtos.take(objects[arg]),
+        "give": lambda arg: rtos.give(objects[arg]),
+        "lock": lambda arg: rtos.lock(objects[arg]),
+        "unlock": lambda arg: rtos.unlock(objects[arg]),
+        "suspend_all": lambda arg: rtos.suspend_all(),
+        "resume_all": lambda arg: rtos.resume_all(),
+        "timer_start": lambda arg: rtos.timer_start(objects[arg]),
+        "timer_stop": lambda arg: rtos.timer_stop(objects[arg]),
+        "timer_reset": lambda arg: rtos.timer_reset(objects[arg]),
+        "timer_change_period": lambda arg: rtos.timer_change_period(objects[arg[0]], arg[1]),
+    }
+
+
+def _body_fn(task: TaskSpec, calls: dict[str, Any], taskset: TaskSet):
     from nodes import rtos
 
     steps = task.body or ()
     offset_ticks = -(-task.offset_ns // taskset.tick_ns)
-    calls = {
-        "compute": lambda arg: rtos.compute(arg),
-        "delay": lambda arg: rtos.delay(arg),
-        "take": lambda arg: rtos.take(sems[arg]),
-        "give": lambda arg: rtos.give(sems[arg]),
-        "lock": lambda arg: rtos.lock(mutexes[arg]),
-        "unlock": lambda arg: rtos.unlock(mutexes[arg]),
-        "suspend_all": lambda arg: rtos.suspend_all(),
-        "resume_all": lambda arg: rtos.resume_all(),
-    }
 
     def body():
         if offset_ticks:
@@ -491,6 +617,13 @@ def _body_fn(task: TaskSpec, sems: dict[str, Any], mutexes: dict[str, Any], task
                 yield calls[step.kind](step.arg)
 
     return body
+
+
+def _callback_fn(spec: TimerSpec, calls: dict[str, Any]):
+    def callback(timer):
+        for step in spec.callback:
+            yield calls[step.kind](step.arg)
+    return callback if spec.callback else None
 
 
 def run_taskset(taskset: TaskSet, duration_ns: int) -> tuple[dict[str, Any], list]:
