@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import time
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from network.errors import ConfigError
 from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
     give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, resume_all,
-    send_from_isr, suspend, suspend_all, take, unlock,
+    send_from_isr, set_bits_from_isr, suspend, suspend_all, take, unlock,
 )
 from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
@@ -241,6 +242,18 @@ def test_scheduler_suspension_misuse_is_refused(body, match):
     k = Kernel()
     k.create_task("t", 1, body)
     with pytest.raises(KernelError, match=match):
+        k.run_until(MS)
+
+
+def test_event_bits_from_an_isr_need_the_timer_service():
+    k = Kernel()
+    g = k.create_event_group("g")
+
+    def isr():
+        yield set_bits_from_isr(g, 1)
+    k.create_interrupt("irq", 5, isr)
+    k.schedule_hardware(10, lambda: k.pend_interrupt("irq"))
+    with pytest.raises(KernelError, match="needs the timer service task"):
         k.run_until(MS)
 
 
@@ -540,7 +553,9 @@ def test_random_task_sets_account_cpu_exactly_and_respect_priorities(specs, slic
     cpu, running, last = _cpu_per_task(k.trace)
     if running is not None:       # the task running at the end has run up to now
         cpu[running] = cpu.get(running, 0) + k.now_ns - last
-    asked["idle"] = _FOREVER_NS                  # the idle task's one endless compute
+    # the idle task's one endless compute, once its body has started
+    idle_started = inspect.getgeneratorstate(k.task("idle").gen) != inspect.GEN_CREATED
+    asked["idle"] = _FOREVER_NS if idle_started else 0
     switches_in = sum(1 for e in k.trace if e.kind == "task_state" and e.arg == "running") - 1
     # Every compute requested was consumed exactly, except what is left now; the
     # rest of each task's CPU is switch cost, and each switch (but the

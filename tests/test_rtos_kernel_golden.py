@@ -16,10 +16,10 @@ from __future__ import annotations
 import pytest
 
 from nodes.rtos import (
-    DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, compute, delay, delay_until, give,
-    give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
-    resume_all, send, suspend, suspend_all, take, timer_change_period, timer_reset_from_isr,
-    timer_start, timer_stop, unlock,
+    DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, clear_bits, compute, delay, delay_until,
+    give, give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
+    resume_all, send, set_bits, set_bits_from_isr, suspend, suspend_all, take,
+    timer_change_period, timer_reset_from_isr, timer_start, timer_stop, unlock, wait_bits,
 )
 from nodes.rtos.trace import TraceEvent
 
@@ -1001,6 +1001,73 @@ def software_timer_catch_up_and_one_shot_from_isr(k):
         yield timer_reset_from_isr(one_shot)
     k.create_interrupt("irq", 5, isr)
     hw_at(k, 3_500_000, "irq")
+
+
+def _wait_and_mark(k, group, bits, **options):
+    def body():
+        got = yield wait_bits(group, bits, **options)
+        k.mark(k.current.name, got)
+        yield suspend()
+    return body
+
+
+@scenario(until=5 * MS)
+def event_group_set_wait_clear_and_timeout(k):
+    """
+    0 B running; eg_wait g B; B blocked; A running; eg_wait g A; A blocked; C running
+    1000000 eg_set g 1; eg_wake g B; B ready; C ready; B running; mark B 1; B suspended; C running; mark set 1
+    2000000 eg_set g 3; eg_wake g A; A ready; eg_clear g 0; C ready; A running; mark A 3; A suspended; C running; mark set 0; eg_wait g C; C blocked; idle running
+    4000000 C ready; idle ready; C running; eg_timeout g C; mark wait 0; eg_set g 8; eg_clear g 0; mark got 8; eg_clear g 0; mark cleared 0; C suspended; idle running
+    """
+    # B (P3) waits for any of bit 0 without clearing, A (P2) for all of bits
+    # 0-1 with clear-on-exit; both block. C's set of bit 0 wakes only B, which
+    # outranks C (xTaskResumeAll yields). Setting bit 1 wakes A with the bits
+    # as they were (3) and then clears A's bits: C's set returns 0. C's wait
+    # for bit 2 with a 2-tick timeout returns the bits at tick 4 (0); a wait
+    # already satisfied returns at once and clears; clear_bits returns the
+    # bits before its clear.
+    g = k.create_event_group("g")
+
+    def c():
+        yield compute(MS)
+        for bit in (1, 2):
+            result = yield set_bits(g, bit)
+            k.mark("set", result)
+            if bit == 1:
+                yield compute(MS)
+        result = yield wait_bits(g, 4, timeout_ticks=2)
+        k.mark("wait", result)
+        yield set_bits(g, 8)
+        result = yield wait_bits(g, 8)
+        k.mark("got", result)
+        result = yield clear_bits(g, 1)
+        k.mark("cleared", result)
+        yield suspend()
+    k.create_task("C", 1, c)
+    k.create_task("A", 2, _wait_and_mark(k, g, 3, clear_on_exit=True, wait_for_all=True))
+    k.create_task("B", 3, _wait_and_mark(k, g, 1, clear_on_exit=False))
+
+
+@scenario(until=2 * MS, timer_task_priority=3)
+def event_group_set_from_isr_through_the_timer_task(k):
+    """
+    0 TmrSvc running; TmrSvc blocked; W running; eg_wait g W; W blocked; L running
+    500000 isr_enter irq; sem_give TmrQ irq; TmrSvc ready; isr_exit irq; L ready; TmrSvc running; sem_take TmrQ TmrSvc; eg_set g 1; eg_wake g W; W ready; eg_clear g 0; TmrSvc blocked; W running; mark W 1; W suspended; L running
+    1500000 L suspended; idle running
+    """
+    # xEventGroupSetBitsFromISR only queues vEventGroupSetBitsCallback for the
+    # timer service task (P3), which the ISR's yield switches to; the daemon
+    # sets the bit in task context and wakes W (P2, below the daemon: W runs
+    # when the daemon blocks again).
+    g = k.create_event_group("g")
+    k.timer_service()
+    k.create_task("L", 1, once(compute(3 * MS // 2)))
+    k.create_task("W", 2, _wait_and_mark(k, g, 1))
+
+    def isr():
+        yield set_bits_from_isr(g, 1)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, MS // 2, "irq")
 
 
 def _table2_first_jobs(k):

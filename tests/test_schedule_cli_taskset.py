@@ -124,3 +124,21 @@ def test_timer_steps_are_checked():
     with pytest.raises(ConfigError, match="must not block"):
         parse_taskset({"timer": [{"name": "x", "period_ms": 1, "callback": [{"delay_ms": 1}]}],
                        "task": [{"name": "t", "priority": 1, "body": [{"delay_ms": 1}]}]}, "bad")
+
+
+def test_event_group_set_by_a_timer_callback_wakes_a_waiter_for_all_bits():
+    taskset = parse_taskset({
+        "kernel": {"tick_hz": 1000, "timer_task_priority": 3},
+        "timer": [{"name": "a", "period_ms": 4, "callback": [{"set_bits": {"group": "ev", "bits": 1}}]},
+                  {"name": "b", "period_ms": 6, "callback": [{"set_bits": {"group": "ev", "bits": 2}}]}],
+        "task": [{"name": "fuse", "priority": 2,
+                  "body": [{"wait_bits": {"group": "ev", "bits": 3, "all": True}}, {"compute_us": 100}]}],
+    }, "ev")
+    header, events = run_taskset(taskset, 25 * MS)
+    # bit 0 at 4, 8, 12, 16, 20, 24 ms, bit 1 at 6, 12, 18, 24 ms: both set (and cleared) at 6, 12, 18, 24
+    wakes = [ev.t_ns for ev in events if ev.kind == "eg_wake"]
+    assert wakes == [6 * MS, 12 * MS, 18 * MS, 24 * MS]
+    assert analyse_taskset(taskset)["fuse"].reason == "waits on event group 'ev' (no arrival model)"
+    with pytest.raises(ConfigError, match="wait_bits with the scheduler suspended"):
+        parse_taskset({"task": [{"name": "t", "priority": 1, "body": [
+            {"suspend_all": True}, {"wait_bits": {"group": "g", "bits": 1}}, {"resume_all": True}]}]}, "bad")

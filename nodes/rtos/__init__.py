@@ -16,6 +16,7 @@ from .syscalls import (
     job_end, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, resume_all,
     send, send_from_isr, suspend, suspend_all, take, unlock,
 )
+from .event_groups import EventGroup, clear_bits, set_bits, set_bits_from_isr, wait_bits
 from .soft_timers import (
     SoftwareTimer, timer_change_period, timer_reset, timer_reset_from_isr, timer_start,
     timer_start_from_isr, timer_stop, timer_stop_from_isr,
@@ -25,11 +26,12 @@ from .trace import TraceEvent, read_trace, write_trace
 
 __all__ = [
     "BLOCKED", "DELETED", "IDLE_NAME", "PORT_MAX_DELAY", "READY", "RUNNING", "SUSPENDED",
-    "SYSTICK_NAME", "DelayUntilRef", "Interrupt", "Kernel", "KernelConfig", "KernelError",
-    "Mutex", "PeriodicTimer", "Queue", "Semaphore", "SoftwareTimer", "Task", "TraceEvent", "compute", "delay",
-    "delay_until", "give", "give_from_isr", "job_end", "lock", "notify_give",
-    "notify_give_from_isr", "notify_take", "read_trace", "receive",
-    "resume", "resume_all", "send", "send_from_isr", "suspend", "suspend_all", "take",
-    "timer_change_period", "timer_reset", "timer_reset_from_isr", "timer_start",
-    "timer_start_from_isr", "timer_stop", "timer_stop_from_isr", "unlock", "write_trace",
+    "SYSTICK_NAME", "DelayUntilRef", "EventGroup", "Interrupt", "Kernel", "KernelConfig",
+    "KernelError", "Mutex", "PeriodicTimer", "Queue", "Semaphore", "SoftwareTimer", "Task",
+    "TraceEvent", "clear_bits", "compute", "delay", "delay_until", "give", "give_from_isr",
+    "job_end", "lock", "notify_give", "notify_give_from_isr", "notify_take", "read_trace",
+    "receive", "resume", "resume_all", "send", "send_from_isr", "set_bits",
+    "set_bits_from_isr", "suspend", "suspend_all", "take", "timer_change_period",
+    "timer_reset", "timer_reset_from_isr", "timer_start", "timer_start_from_isr",
+    "timer_stop", "timer_stop_from_isr", "unlock", "wait_bits", "write_trace",
 ]

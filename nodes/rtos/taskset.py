@@ -29,7 +29,9 @@ priority inheritance), ``{suspend_all = true}`` / ``{resume_all = true}``
 (vTaskSuspendAll / xTaskResumeAll; balanced within the body, with no step that
 may block in between), ``{timer_start = "t"}`` / ``{timer_stop = "t"}`` /
 ``{timer_reset = "t"}`` / ``{timer_change_period = {name = "t", period_ms = N}}``
-(commands to the timer service task, no wait). A body with a delay is released at each wake from a delay
+(commands to the timer service task, no wait), ``{set_bits = {group = "g", bits = N}}``
+/ ``{clear_bits = {...}}`` / ``{wait_bits = {group = "g", bits = N, all = false,
+clear = true}}`` (event groups, created on first use; a wait blocks without timeout). A body with a delay is released at each wake from a delay
 (its jobs run from a wake to the next delay call); ``offset_ms`` on a body is an
 initial delay before the loop.
 
@@ -63,11 +65,13 @@ NS_PER_US = 1_000
 NS_PER_MS = 1_000_000
 NS_PER_S = 1_000_000_000
 TIMER_STEP_KINDS = ("timer_start", "timer_stop", "timer_reset", "timer_change_period")
+EVENT_STEP_KINDS = ("set_bits", "clear_bits", "wait_bits")
 STEP_KINDS = ("compute_us", "delay_ms", "take", "give", "lock", "unlock", "suspend_all", "resume_all",
-              *TIMER_STEP_KINDS)
+              *TIMER_STEP_KINDS, *EVENT_STEP_KINDS)
+EVENT_STEP_KEYS = ("group", "bits", "all", "clear")   # all/clear: wait_bits only
 TIMER_KEYS = ("name", "period_ms", "auto_reload", "start", "callback")
 SCHEDULER_LOCK = "(scheduler)"  # suspend_all..resume_all as a section that blocks every higher task
-BLOCKING_KINDS = ("delay", "take", "lock")  # may block: not allowed with the scheduler suspended
+BLOCKING_KINDS = ("delay", "take", "lock", "wait_bits")  # may block: not allowed with the scheduler suspended
 TASK_KEYS = ("name", "priority", "period_ms", "wcet_us", "body", "offset_ms", "deadline_ms", "stack_bytes")
 TIMER_NVIC_PRIORITY = 5  # at configMAX_SYSCALL_INTERRUPT_PRIORITY: may call FromISR APIs
 DEFAULT_DURATION_NS = NS_PER_S
@@ -128,6 +132,10 @@ class TaskSet:
 
     def mutexes(self) -> list[str]:
         return _names_of(self._step_lists(), ("lock", "unlock"))
+
+    def event_groups(self) -> list[str]:
+        return list(dict.fromkeys(step.arg[0] for steps in self._step_lists() for step in steps
+                                  if step.kind in EVENT_STEP_KINDS))
 
     def _step_lists(self) -> list[tuple[Step, ...]]:
         return [t.body or () for t in self.tasks] + [t.callback for t in self.timers]
@@ -193,14 +201,20 @@ def parse_taskset(data: dict[str, Any], where: str) -> TaskSet:
     return taskset
 
 
+def _table_naming(value: Any, keys: tuple[str, ...], at: str, name_key: str, shape: str) -> str:
+    """Check a table (``shape`` shows how to write it); the string it names under ``name_key``."""
+    if not isinstance(value, dict):
+        raise ConfigError(f"{at}: must be a table, {shape}")
+    check_keys(value, keys, at)
+    name = value.get(name_key)
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{at}: needs a {name_key} (a non-empty string), {shape}")
+    return name
+
+
 def _named_entry(entry: Any, keys: tuple[str, ...], where: str, what: str) -> tuple[str, str]:
     """Check a [[task]] / [[timer]] table; its name and the ``where`` that names it."""
-    if not isinstance(entry, dict):
-        raise ConfigError(f"{where}: must be a table")
-    check_keys(entry, keys, where)
-    name = entry.get("name")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}: needs a name (a non-empty string)")
+    name = _table_naming(entry, keys, where, "name", f"[[{what}]] name = ...")
     return name, f"{where.rsplit(':', 1)[0]}: {what} {name!r}"
 
 
@@ -243,8 +257,10 @@ def _parse_body(body: Any, where: str, tick_hz: int) -> tuple[Step, ...]:
     if not isinstance(body, list) or not body:
         raise ConfigError(f"{where}: must be a non-empty list of steps like {{compute_us = 100}}")
     steps = [_parse_one_step(raw, f"{where}[{i}]", tick_hz) for i, raw in enumerate(body)]
-    if not any(s.kind in ("delay", "take") or (s.kind == "compute" and s.arg > 0) for s in steps):
-        raise ConfigError(f"{where}: a body must consume time or block (compute_us > 0, delay_ms or take); "
+    if not any(s.kind in ("delay", "take", "wait_bits") or (s.kind == "compute" and s.arg > 0)
+               for s in steps):
+        raise ConfigError(f"{where}: a body must consume time or block (compute_us > 0, delay_ms, take "
+                          "or wait_bits); "
                           "otherwise it loops forever at one instant")
     _check_scheduler_lock(steps, where)
     return tuple(steps)
@@ -277,13 +293,14 @@ def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
         return Step("compute", round(require_number(value, f"{at}.compute_us", minimum=0) * NS_PER_US))
     if kind == "delay_ms":
         return Step("delay", _ticks_of(value, f"{at}.delay_ms", tick_hz))
+    if kind in EVENT_STEP_KINDS:
+        return Step(kind, _event_step_arg(kind, value, f"{at}.{kind}"))
     if kind == "timer_change_period":
-        if not isinstance(value, dict):
-            raise ConfigError(f"{at}.{kind}: write {{{kind} = {{name = \"timer\", period_ms = N}}}}")
-        check_keys(value, ("name", "period_ms"), f"{at}.{kind}")
-        if not isinstance(value.get("name"), str) or "period_ms" not in value:
-            raise ConfigError(f"{at}.{kind}: needs name (a timer) and period_ms")
-        return Step(kind, (value["name"], _ticks_of(value["period_ms"], f"{at}.{kind}.period_ms", tick_hz)))
+        shape = f"{{{kind} = {{name = \"timer\", period_ms = N}}}}"
+        name = _table_naming(value, ("name", "period_ms"), f"{at}.{kind}", "name", shape)
+        if "period_ms" not in value:
+            raise ConfigError(f"{at}.{kind}: needs period_ms, {shape}")
+        return Step(kind, (name, _ticks_of(value["period_ms"], f"{at}.{kind}.period_ms", tick_hz)))
     if kind in ("suspend_all", "resume_all"):
         if value is not True:
             raise ConfigError(f"{at}.{kind}: write {{{kind} = true}}")
@@ -292,6 +309,17 @@ def _parse_step(kind: str, value: Any, at: str, tick_hz: int) -> Step:
         what = {"lock": "mutex", "unlock": "mutex"}.get(kind, "timer" if kind in TIMER_STEP_KINDS else "semaphore")
         raise ConfigError(f"{at}.{kind}: expected the name of a {what}")
     return Step(kind, value)
+
+
+def _event_step_arg(kind: str, value: Any, at: str) -> tuple[str, int, bool, bool]:
+    """``(group, bits, wait_for_all, clear_on_exit)`` of an event-group step."""
+    keys = EVENT_STEP_KEYS if kind == "wait_bits" else EVENT_STEP_KEYS[:2]
+    group = _table_naming(value, keys, at, "group", f"{{{kind} = {{group = \"g\", bits = N}}}}")
+    bits = int(require_number(value.get("bits"), f"{at}.bits", minimum=1, maximum=0xFF_FFFF, integer=True))
+    flags = [value.get("all", False), value.get("clear", True)]
+    if not all(isinstance(f, bool) for f in flags):
+        raise ConfigError(f"{at}: all and clear must be true or false")
+    return group, bits, flags[0], flags[1]
 
 
 def _ticks_of(value: Any, at: str, tick_hz: int) -> int:
@@ -463,8 +491,7 @@ def _rta_task(task: TaskSpec, taskset: TaskSet) -> RtaTask:
     if task.is_periodic:
         return RtaTask(task.name, task.priority, task.wcet_ns or 0, task.period_ns, task.deadline_ns,
                        jitter_ns=isr_jitter, blocking_ns=blocking)
-    waits = [s.arg for s in task.body or () if s.kind == "take"]
-    if waits or release_kind(task) != "delay":
+    if _waits_on(task) or release_kind(task) != "delay":
         return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0, None, task.deadline_ns)
     return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0,
                    min_inter_release_ns(task, taskset.tick_ns), task.deadline_ns, blocking_ns=blocking)
@@ -517,10 +544,16 @@ def analyse_taskset(taskset: TaskSet) -> dict[str, RtaResult]:
                              releases_at_completion_interfere=True,
                              idle_yields=bool(taskset.kernel.get("idle_should_yield", True)))
     for spec, task in zip(taskset.tasks, model):
-        waits = [s.arg for s in spec.body or () if s.kind == "take"]
+        waits = _waits_on(spec)
         if waits and task.period_ns is None:
-            results[spec.name] = RtaResult(spec.name, None, f"waits on semaphore {waits[0]!r} (no arrival model)")
+            results[spec.name] = RtaResult(spec.name, None, f"waits on {waits[0]} (no arrival model)")
     return results
+
+
+def _waits_on(task: TaskSpec) -> list[str]:
+    """What the body blocks on besides delays: semaphores and event groups."""
+    return [f"semaphore {s.arg!r}" if s.kind == "take" else f"event group {s.arg[0]!r}"
+            for s in task.body or () if s.kind in ("take", "wait_bits")]
 
 
 # --------------------------------------------------------------------------- kernel
@@ -541,6 +574,7 @@ def build_kernel(taskset: TaskSet):
     kernel = rtos.Kernel(rtos.KernelConfig(**taskset.kernel))
     objects = {name: kernel.create_binary_semaphore(name) for name in taskset.semaphores()}
     objects.update((name, kernel.create_mutex(name)) for name in taskset.mutexes())
+    objects.update((name, kernel.create_event_group(name)) for name in taskset.event_groups())
     calls = _step_calls(objects)
     for spec in taskset.timers:
         objects[spec.name] = kernel.create_timer(spec.name, spec.period_ticks, spec.auto_reload,
@@ -600,6 +634,10 @@ def _step_calls(objects: dict[str, Any]) -> dict[str, Any]:
         "timer_stop": lambda arg: rtos.timer_stop(objects[arg]),
         "timer_reset": lambda arg: rtos.timer_reset(objects[arg]),
         "timer_change_period": lambda arg: rtos.timer_change_period(objects[arg[0]], arg[1]),
+        "set_bits": lambda arg: rtos.set_bits(objects[arg[0]], arg[1]),
+        "clear_bits": lambda arg: rtos.clear_bits(objects[arg[0]], arg[1]),
+        "wait_bits": lambda arg: rtos.wait_bits(objects[arg[0]], arg[1], clear_on_exit=arg[3],
+                                                wait_for_all=arg[2]),
     }
 
 

@@ -25,6 +25,13 @@ kind                name                 arg
 ``tick_pended``     "tick"               xPendedTicks: a tick while the scheduler is suspended
 ``sched_suspend``   task                 nesting depth after vTaskSuspendAll
 ``sched_resume``    task                 nesting depth after xTaskResumeAll
+``timer_command``   software timer       "start", "reset", "stop", "change_period" (received)
+``timer_expired``   software timer       how many times its callback has been called
+``eg_set``          event group          bits after the set (before waiters' clear-on-exit)
+``eg_clear``        event group          bits after the clear
+``eg_wait``         event group          task that blocks in xEventGroupWaitBits
+``eg_wake``         event group          task a set unblocked
+``eg_timeout``      event group          task whose wait timed out
 ``sem_give``        semaphore/queue      giver (task or isr name)
 ``sem_give_failed`` semaphore/queue      giver (queue full: traceQUEUE_SEND_FROM_ISR_FAILED)
 ``sem_take``        semaphore/queue      taker
