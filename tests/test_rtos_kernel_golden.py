@@ -18,8 +18,8 @@ import pytest
 from nodes.rtos import (
     DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, clear_bits, compute, delay, delay_until,
     give, give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
-    resume_all, send, set_bits, set_bits_from_isr, suspend, suspend_all, take,
-    timer_change_period, timer_reset_from_isr, timer_start, timer_stop, unlock, wait_bits,
+    resume_all, send, set_bits, set_bits_from_isr, stack_high_water_mark, suspend, suspend_all,
+    take, timer_change_period, timer_reset_from_isr, timer_start, timer_stop, unlock, wait_bits,
 )
 from nodes.rtos.trace import TraceEvent
 
@@ -1068,6 +1068,30 @@ def event_group_set_from_isr_through_the_timer_task(k):
         yield set_bits_from_isr(g, 1)
     k.create_interrupt("irq", 5, isr)
     hw_at(k, MS // 2, "irq")
+
+
+@scenario(until=2 * MS)
+def stack_high_water_mark_against_the_configured_size(k):
+    """
+    0 T running; stack T 100
+    200000 mark hwm 39; stack T 300
+    400000 mark hwm 0; mark idle 112; T blocked; mark stack_overflow T; idle running
+    1000000 T ready; idle ready; T running; T suspended; idle running
+    """
+    # uxTaskGetStackHighWaterMark in words: (256 - 100) / 4 = 39 after the
+    # first segment; the 300 B segment overflows the 256 B stack (0 words
+    # left), which configCHECK_FOR_STACK_OVERFLOW reports when T is switched
+    # out. The idle task (512 B) holds one 64 B context frame: 112 words.
+    def t():
+        for depth in (100, 300):
+            yield compute(MS // 5, stack_bytes=depth)
+            words = yield stack_high_water_mark()
+            k.mark("hwm", words)
+        words = yield stack_high_water_mark("idle")
+        k.mark("idle", words)
+        yield delay(1)
+        yield suspend()
+    k.create_task("T", 1, t, stack_bytes=256)
 
 
 def _table2_first_jobs(k):

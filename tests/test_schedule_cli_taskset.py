@@ -4,6 +4,7 @@ import pytest
 
 from network.errors import ConfigError
 from nodes.rtos.analysis import analyse
+from nodes.rtos.schedule_cli import schedule_report
 from nodes.rtos.taskset import analyse_taskset, parse_taskset, run_taskset, trace_header
 
 MS = 1_000_000
@@ -142,3 +143,22 @@ def test_event_group_set_by_a_timer_callback_wakes_a_waiter_for_all_bits():
     with pytest.raises(ConfigError, match="wait_bits with the scheduler suspended"):
         parse_taskset({"task": [{"name": "t", "priority": 1, "body": [
             {"suspend_all": True}, {"wait_bits": {"group": "g", "bits": 1}}, {"resume_all": True}]}]}, "bad")
+
+
+def test_stack_high_water_against_the_configured_sizes_in_the_report():
+    taskset = parse_taskset({
+        "kernel": {"tick_hz": 1000},
+        "task": [{"name": "deep", "priority": 1, "stack_bytes": 512,
+                  "body": [{"compute_us": 100, "stack_bytes": 300}, {"compute_us": 50, "stack_bytes": 200},
+                           {"delay_ms": 2}]},
+                 {"name": "plain", "priority": 2, "period_ms": 5, "wcet_us": 10}],
+    }, "stack")
+    header, events = run_taskset(taskset, 10 * MS)
+    report = schedule_report(analyse(header, events), analyse_taskset(taskset))
+    assert report["tasks"]["deep"]["stack_bytes"] == 512
+    assert report["tasks"]["deep"]["stack_high_water_bytes"] == 212       # the deepest segment wins
+    assert report["tasks"]["plain"]["stack_bytes"] == 512                 # the kernel's default
+    assert report["tasks"]["plain"]["stack_high_water_bytes"] is None     # no declared depth
+    with pytest.raises(ConfigError, match="stack_bytes"):
+        parse_taskset({"task": [{"name": "t", "priority": 1,
+                                 "body": [{"compute_us": 1, "stack_bytes": 0}]}]}, "bad")

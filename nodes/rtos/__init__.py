@@ -21,6 +21,7 @@ from .soft_timers import (
     SoftwareTimer, timer_change_period, timer_reset, timer_reset_from_isr, timer_start,
     timer_start_from_isr, timer_stop, timer_stop_from_isr,
 )
+from .task_info import stack_high_water_mark
 from .timers import PeriodicTimer
 from .trace import TraceEvent, read_trace, write_trace
 
@@ -31,7 +32,7 @@ __all__ = [
     "TraceEvent", "clear_bits", "compute", "delay", "delay_until", "give", "give_from_isr",
     "job_end", "lock", "notify_give", "notify_give_from_isr", "notify_take", "read_trace",
     "receive", "resume", "resume_all", "send", "send_from_isr", "set_bits",
-    "set_bits_from_isr", "suspend", "suspend_all", "take", "timer_change_period",
+    "set_bits_from_isr", "stack_high_water_mark", "suspend", "suspend_all", "take", "timer_change_period",
     "timer_reset", "timer_reset_from_isr", "timer_start", "timer_start_from_isr",
     "timer_stop", "timer_stop_from_isr", "unlock", "wait_bits", "write_trace",
 ]

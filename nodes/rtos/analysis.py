@@ -66,6 +66,15 @@ class TaskMetrics:
     lost_releases: int = 0
     cpu_ns: int = 0
     deadline_misses: int = 0
+    stack_bytes: int | None = None        # configured (header), if known
+    stack_used_bytes: int = 0             # deepest declared use ('stack' records)
+
+    @property
+    def stack_high_water_bytes(self) -> int | None:
+        """uxTaskGetStackHighWaterMark in bytes (least free; < 0: an overflow)."""
+        if self.stack_bytes is None or not self.stack_used_bytes:
+            return None
+        return self.stack_bytes - self.stack_used_bytes
 
     @property
     def releases(self) -> int:
@@ -131,6 +140,8 @@ def task_json(tm: TaskMetrics) -> dict[str, Any]:
         "deadline_misses": tm.deadline_misses,
         "lost_releases": tm.lost_releases,
         "cpu_us": _us(tm.cpu_ns),
+        "stack_bytes": tm.stack_bytes,
+        "stack_high_water_bytes": tm.stack_high_water_bytes,
     }
 
 
@@ -269,7 +280,8 @@ def analyse(header: dict[str, Any], events: list[TraceEvent], end_ns: int | None
     end = trace_end_ns(header, events, end_ns)
     spec = header.get("tasks", {})
     tasks = {
-        name: TaskMetrics(name, spec.get(name, {}).get("priority"), spec.get(name, {}).get("deadline_ns"))
+        name: TaskMetrics(name, spec.get(name, {}).get("priority"), spec.get(name, {}).get("deadline_ns"),
+                          stack_bytes=spec.get(name, {}).get("stack_bytes"))
         for name in task_names(header, events) if not is_idle_task(name)
     }
     _collect_jobs(events, tasks)
@@ -311,6 +323,8 @@ def _collect_jobs(events: list[TraceEvent], tasks: dict[str, TaskMetrics]) -> No
             start_head(name, ev.t_ns)
         elif ev.kind == "release_lost":
             tasks[name].lost_releases += 1
+        elif ev.kind == "stack":
+            tasks[name].stack_used_bytes = max(tasks[name].stack_used_bytes, ev.arg)
         elif ev.kind == "task_state":
             queue = open_jobs[name]
             if state.get(name) == "running" and ev.arg == "ready" and queue and queue[0].start_ns is not None:

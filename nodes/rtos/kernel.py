@@ -66,6 +66,7 @@ from .sync import SyncCalls
 from .sched_lock import SchedulerLockCalls
 from .soft_timers import SoftwareTimerCalls
 from .event_groups import EventGroupCalls
+from .task_info import TaskInfoCalls
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
     NotifyGiveFromIsr, NotifyTake, Receive, Resume, Send, SendFromIsr, Suspend, Take, compute,
@@ -91,7 +92,7 @@ def _kib(n_bytes: int) -> str:
     return f"{n_bytes / 1024:g} KiB"
 
 
-class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls):
+class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls, TaskInfoCalls):
     """The kernel and its virtual CPU. See the module docstring for the rules;
     the semaphore, queue and mutex calls are in sync.py."""
 
@@ -122,6 +123,7 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls)
         self._task_handlers = {
             Compute: self._t_compute, Take: self._t_take, Give: self._t_give,
             **self._sched_lock_calls(), **self._timer_calls(), **self._event_group_calls(),
+            **self._task_info_calls(),
             Delay: self._t_delay, DelayUntil: self._t_delay_until, Send: self._t_send,
             Receive: self._t_receive, Suspend: self._t_suspend, Resume: self._t_resume,
             JobEnd: self._t_job_end, NotifyGive: self._t_notify_give,
@@ -679,6 +681,7 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls)
     def _t_compute(self, task: Task, call: Compute) -> Any:
         if call.stack_bytes > task.stack_used_bytes:
             task.stack_used_bytes = call.stack_bytes
+            self._emit("stack", task.name, call.stack_bytes)
         if call.ns:
             task.remaining = call.ns
             return STOP

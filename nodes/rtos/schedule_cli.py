@@ -69,6 +69,9 @@ def format_table(report: dict[str, Any]) -> str:
                      f"{task['preemptions']:>8}{task['deadline_misses']:>7}{task['lost_releases']:>6}")
         if task.get("rta_note"):
             notes.append(f"  {name}: no RTA bound ({task['rta_note']})")
+        free = task.get("stack_high_water_bytes")
+        if free is not None and free < 0:
+            notes.append(f"  {name}: stack overflow, {-free} B beyond its {task['stack_bytes']} B stack")
     lines.append("")
     lines.append(f"CPU utilisation {100 * report['utilisation']:.2f} % over "
                  f"{report['duration_us'] / 1e6:g} s (idle {report['idle_us'] / 1e3:.1f} ms)")

@@ -80,10 +80,12 @@ MAX_DEFAULT_DURATION_NS = 60 * NS_PER_S
 
 @dataclass(frozen=True)
 class Step:
-    """One body step: ``kind`` in compute/delay/take/give/lock/unlock, ``arg`` ns, ticks or a name."""
+    """One body step: ``kind`` (compute, delay, take, ...), ``arg`` ns, ticks or a name;
+    ``stack_bytes``: the stack depth a compute reaches (0: not declared)."""
 
     kind: str
     arg: Any
+    stack_bytes: int = 0
 
 
 @dataclass(frozen=True)
@@ -281,8 +283,12 @@ def _check_scheduler_lock(steps: list[Step], where: str) -> None:
 
 
 def _parse_one_step(raw: Any, at: str, tick_hz: int) -> Step:
+    if isinstance(raw, dict) and set(raw) == {"compute_us", "stack_bytes"}:
+        depth = int(require_number(raw["stack_bytes"], f"{at}.stack_bytes", minimum=1, integer=True))
+        return dataclasses.replace(_parse_step("compute_us", raw["compute_us"], at, tick_hz), stack_bytes=depth)
     if not isinstance(raw, dict) or len(raw) != 1:
-        raise ConfigError(f"{at}: each step is a table with one key, one of {', '.join(STEP_KINDS)}")
+        raise ConfigError(f"{at}: each step is a table with one key, one of {', '.join(STEP_KINDS)} "
+                          "(a compute may add stack_bytes)")
     check_keys(raw, STEP_KINDS, at)
     (kind, value), = raw.items()
     return _parse_step(kind, value, at, tick_hz)
@@ -652,15 +658,23 @@ def _body_fn(task: TaskSpec, calls: dict[str, Any], taskset: TaskSet):
             yield rtos.delay(offset_ticks)
         while True:
             for step in steps:
-                yield calls[step.kind](step.arg)
+                yield _call(step, calls)
 
     return body
+
+
+def _call(step: Step, calls: dict[str, Any]) -> Any:
+    if step.stack_bytes:
+        from nodes import rtos
+
+        return rtos.compute(step.arg, step.stack_bytes)
+    return calls[step.kind](step.arg)
 
 
 def _callback_fn(spec: TimerSpec, calls: dict[str, Any]):
     def callback(timer):
         for step in spec.callback:
-            yield calls[step.kind](step.arg)
+            yield _call(step, calls)
     return callback if spec.callback else None
 
 
@@ -669,6 +683,10 @@ def run_taskset(taskset: TaskSet, duration_ns: int) -> tuple[dict[str, Any], lis
     kernel = build_kernel(taskset)
     kernel.run_until(duration_ns)
     header = trace_header(taskset)
+    for task in kernel.tasks:          # configured stacks, and the kernel's own tasks (TmrSvc)
+        if not task.is_idle:
+            header["tasks"].setdefault(task.name, {"priority": task.base_priority})["stack_bytes"] = \
+                task.stack_bytes
     header["kernel"] = kernel.config.as_dict()
     header["run"] = {"end_ns": duration_ns}
     return header, list(kernel.trace)

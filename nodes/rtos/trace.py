@@ -22,6 +22,8 @@ kind                name                 arg
                                          tick handler has a cost (tick_isr_ns > 0)
 ``isr_exit``        isr                  None (traceISR_EXIT)
 ``tick``            "tick"               tick count after the increment
+``stack``           task                 deepest stack use so far in bytes (a compute's
+                                         declared stack_bytes beyond the previous maximum)
 ``tick_pended``     "tick"               xPendedTicks: a tick while the scheduler is suspended
 ``sched_suspend``   task                 nesting depth after vTaskSuspendAll
 ``sched_resume``    task                 nesting depth after xTaskResumeAll
