@@ -1094,6 +1094,33 @@ def stack_high_water_mark_against_the_configured_size(k):
     k.create_task("T", 1, t, stack_bytes=256)
 
 
+@scenario(until=4 * MS, api_costs_ns={"take": 10_000, "give": 20_000, "give_from_isr": 5_000})
+def api_call_costs_are_paid_before_the_effect(k):
+    """
+    0 H running
+    10000 H blocked; L running
+    1030000 sem_give s L; H ready; L ready; H running; sem_take s H
+    1540000 H blocked; L running
+    2540000 L suspended; idle running
+    3000000 isr_enter irq
+    3005000 sem_give s irq; H ready; isr_exit irq; idle ready; H running; sem_take s H
+    3515000 H blocked; idle running
+    """
+    # Each take costs 10 us, each give 20 us, the ISR's give 5 us, before the
+    # call acts: H blocks 10 us after it starts its take; L's give wakes H at
+    # 1 ms + 30 us; H's woken take re-checks without paying again (its 0.5 ms
+    # then run to 1.53 ms, the next take to 1.54 ms). L's last 1 ms ends at
+    # 2.54 ms. The ISR at 3 ms gives after 5 us.
+    s = k.create_binary_semaphore("s")
+    k.create_task("L", 1, once(compute(MS), give(s), compute(MS)))
+    k.create_task("H", 2, take_loop(s, MS // 2))
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, 3 * MS, "irq")
+
+
 def _table2_first_jobs(k):
     kin = k.create_binary_semaphore("kin_release")
     mot = k.create_binary_semaphore("motor_release")

@@ -2,8 +2,9 @@
 
 Timer-ISR + binary-semaphore periodic tasks, as ``axebot schedule`` builds them:
 (a) soundness: no measured response exceeds the RTA bound, with random offsets,
-    equal priorities, time slicing on/off, the kernel's overheads, both exception
-    orders at one instant (PendSV before SysTick, or after), and sometimes a
+    equal priorities, time slicing on/off, the kernel's overheads and API call
+    costs, both exception orders at one instant (PendSV before SysTick, or after),
+    and sometimes a
     self-suspending delay-released body (compute, delay, compute) among them;
 (b) exactness: synchronous release, distinct priorities, no overhead — the
     measured worst case equals the bound (the critical instant is simulated),
@@ -49,7 +50,9 @@ def task_sets(draw, *, synchronous: bool, distinct: bool, overheads: bool, spora
         kernel.update(context_switch_ns=draw(st.sampled_from([0, 6250])),
                       tick_isr_ns=draw(st.sampled_from([0, 5000])),
                       isr_entry_ns=draw(st.sampled_from([0, 250])),
-                      isr_exit_ns=draw(st.sampled_from([0, 3500])))
+                      isr_exit_ns=draw(st.sampled_from([0, 3500])),
+                      api_costs_ns=draw(st.sampled_from(
+                          [{}, {"take": 12_000, "give_from_isr": 4_000, "delay": 6_000}])))
     return parse_taskset({"kernel": kernel, "task": tasks}, "random")
 
 

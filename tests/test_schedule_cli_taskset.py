@@ -1,11 +1,15 @@
 """Task sets with bodies: semaphores between tasks, mutex blocking in the RTA."""
 
+import dataclasses
+from pathlib import Path
+
 import pytest
 
 from network.errors import ConfigError
 from nodes.rtos.analysis import analyse
+from nodes.rtos.api_costs import reference_costs_ns
 from nodes.rtos.schedule_cli import schedule_report
-from nodes.rtos.taskset import analyse_taskset, parse_taskset, run_taskset, trace_header
+from nodes.rtos.taskset import analyse_taskset, load_taskset, parse_taskset, run_taskset, trace_header
 
 MS = 1_000_000
 
@@ -162,3 +166,21 @@ def test_stack_high_water_against_the_configured_sizes_in_the_report():
     with pytest.raises(ConfigError, match="stack_bytes"):
         parse_taskset({"task": [{"name": "t", "priority": 1,
                                  "body": [{"compute_us": 1, "stack_bytes": 0}]}]}, "bad")
+
+
+def test_table2_with_the_cortex_m3_reference_api_costs_stays_within_its_bounds():
+    shipped = load_taskset(Path(__file__).resolve().parent.parent / "scenarios" / "table2.toml")
+    costs = reference_costs_ns(48_000_000)
+    assert costs["take"] == 10_417 and costs["give_from_isr"] == 4_167   # 500 and 200 cycles at 48 MHz
+    taskset = dataclasses.replace(shipped, kernel={**shipped.kernel, "api_costs_ns": costs})
+    header, events = run_taskset(taskset, 1_000_000_000)
+    metrics, rta = analyse(header, events), analyse_taskset(taskset)
+    base = analyse(*run_taskset(shipped, 1_000_000_000))
+    for name in ("kinematic", "motor", "distance", "compass", "accelerometer", "uart"):
+        measured = metrics.tasks[name]
+        assert measured.deadline_misses == 0 and measured.lost_releases == 0
+        assert max(measured.responses_ns) <= rta[name].rta_ns, name
+        assert measured.cpu_ns > base.tasks[name].cpu_ns, name      # every job pays its calls
+    with pytest.raises(ConfigError, match="unknown call"):
+        parse_taskset({"kernel": {"api_costs_ns": {"gift": 1}},
+                       "task": [{"name": "t", "priority": 1, "period_ms": 1, "wcet_us": 1}]}, "bad")

@@ -9,10 +9,12 @@ entry and 10 exit).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from network.errors import ConfigError
+
+from .api_costs import check_api_costs
 
 NS_PER_S = 1_000_000_000
 
@@ -56,6 +58,9 @@ class KernelConfig:
                              pends a function call); must be below max_priorities then.
     timer_queue_length       configTIMER_QUEUE_LENGTH: the timer command queue "TmrQ".
     timer_task_stack_bytes   configTIMER_TASK_STACK_DEPTH of the timer service task, in bytes.
+    api_costs_ns             CPU ns per kernel API call by name ({"give": 6250, ...}), paid
+                             by the caller before the call's effect; empty = free
+                             (api_costs.py, with Cortex-M3 reference figures).
     """
 
     tick_hz: int = 1000
@@ -76,6 +81,7 @@ class KernelConfig:
     timer_task_priority: int = 7
     timer_queue_length: int = 10
     timer_task_stack_bytes: int = 512
+    api_costs_ns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("tick_hz", "context_switch_ns", "tick_isr_ns", "isr_entry_ns",
@@ -91,6 +97,7 @@ class KernelConfig:
                 "nanoseconds; use a rate that divides 1e9 (e.g. 100, 250, 500, 1000)")
         if self.max_priorities < 1:
             raise ConfigError("kernel max_priorities must be at least 1 (the idle priority)")
+        check_api_costs(self.api_costs_ns)
         if self.timer_queue_length < 1:
             raise ConfigError("kernel timer_queue_length must be at least 1 (configTIMER_QUEUE_LENGTH)")
 

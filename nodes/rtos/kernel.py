@@ -67,6 +67,7 @@ from .sched_lock import SchedulerLockCalls
 from .soft_timers import SoftwareTimerCalls
 from .event_groups import EventGroupCalls
 from .task_info import TaskInfoCalls
+from .api_costs import cost_table
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
     NotifyGiveFromIsr, NotifyTake, Receive, Resume, Send, SendFromIsr, Suspend, Take, compute,
@@ -112,6 +113,7 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls,
         self._delayed: list[tuple[int, int, Task]] = []   # (wake tick, seq, task)
         self._delay_seq = 0
         self._switched_in: tuple[Task, int, int] | None = None   # (task, remaining, charge)
+        self._api_costs = cost_table(cfg.api_costs_ns)           # call class -> ns (api_costs.py)
         self._heap: list[tuple[int, int, Callable[[], None]]] = []
         self._heap_seq = 0
         self._next_tick_ns = _FOREVER_NS
@@ -462,6 +464,12 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls,
         gen = run.gen
         send = run.send
         handlers = self._isr_handlers
+        if run.pending is not None:           # a call whose API cost has just been paid
+            handler, call = run.pending
+            run.pending = None
+            send = handler(run, call)
+            if send is STOP:
+                return
         while True:
             try:
                 call = gen.send(send)
@@ -478,6 +486,10 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls,
             except KeyError:
                 raise KernelError(f"ISR {run.name!r} yielded {call!r}: ISRs may yield "
                                   "compute, give_from_isr, send_from_isr") from None
+            if self._api_costs and call.__class__ in self._api_costs:
+                run.remaining = self._api_costs[call.__class__]
+                run.pending = (handler, call)
+                return
             send = handler(run, call)
             if send is STOP:
                 return
@@ -501,6 +513,7 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls,
         task.send = None
         gen = task.gen
         handlers = self._task_handlers
+        api_costs = self._api_costs
         calls = 0
         self._switched_in = None           # it ran its switch-in cost to the end
         while True:
@@ -526,7 +539,12 @@ class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls,
                 except KeyError:
                     raise KernelError(f"task {task.name!r} yielded {call!r}: tasks yield the "
                                       "calls of nodes.rtos.syscalls (compute, take, give, ...)") from None
-                result = handler(task, call)
+                if api_costs and call.__class__ in api_costs:
+                    task.remaining = api_costs[call.__class__]   # paid before the effect
+                    task.retry = (handler, (call,))
+                    result = STOP
+                else:
+                    result = handler(task, call)
             if result is STOP:
                 if self._pendsv:
                     self._context_switch()

@@ -124,7 +124,7 @@ class Interrupt:
 class IsrRun:
     """One activation of an exception handler on the ISR stack."""
 
-    __slots__ = ("name", "nvic_priority", "gen", "remaining", "send", "exiting", "isr")
+    __slots__ = ("name", "nvic_priority", "gen", "remaining", "send", "exiting", "isr", "pending")
 
     def __init__(self, name: str, nvic_priority: int, gen: Generator | None,
                  remaining: int, exiting: bool, isr: Interrupt | None) -> None:
@@ -135,6 +135,7 @@ class IsrRun:
         self.send: Any = None
         self.exiting = exiting
         self.isr = isr
+        self.pending: tuple | None = None   # (handler, call) waiting for its API cost
 
 
 class Semaphore:

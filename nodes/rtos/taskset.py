@@ -59,6 +59,7 @@ from typing import Any
 
 from network.errors import ConfigError
 from network.scenario import check_keys, require_number
+from nodes.rtos.api_costs import check_api_costs
 from nodes.rtos.rta import Interferer, RtaResult, RtaTask, pip_blocking_ns, response_times
 
 NS_PER_US = 1_000
@@ -181,7 +182,9 @@ def parse_taskset(data: dict[str, Any], where: str) -> TaskSet:
         raise ConfigError(f"{where}: [kernel] must be a table")
     check_keys(kernel, kernel_config_keys(), f"{where}: [kernel]")
     for key, value in kernel.items():
-        if not isinstance(value, bool):
+        if key == "api_costs_ns":
+            check_api_costs(value)
+        elif not isinstance(value, bool):
             require_number(value, f"{where}: kernel.{key}", minimum=0, integer=True)
     if "tick_hz" in kernel:
         require_number(kernel["tick_hz"], f"{where}: kernel.tick_hz", minimum=1, maximum=NS_PER_S, integer=True)
@@ -460,33 +463,58 @@ def min_inter_release_ns(task: TaskSpec, tick_ns: int) -> int | None:
     return min(c + (n - 1) * tick_ns for c, n in segs + [prefix]) or None
 
 
-def _critical_sections(task: TaskSpec, tick_ns: int) -> list[tuple[str, int]]:
+def _critical_sections(task: TaskSpec, taskset: TaskSet) -> list[tuple[str, int]]:
     """``(mutex, length_ns)`` for each lock..unlock in the body (delays inside count in full),
-    and ``(SCHEDULER_LOCK, length_ns)`` for each outermost suspend_all..resume_all."""
+    and ``(SCHEDULER_LOCK, length_ns)`` for each outermost suspend_all..resume_all. The API
+    cost of every call inside, and of the closing unlock / resume_all, is paid holding it."""
+    costs = _api_costs(taskset)
     held: dict[str, int] = {}
     out = []
     depth = 0
     for step in task.body or ():
+        if step.kind in ("compute", "delay"):
+            cost = step.arg if step.kind == "compute" else step.arg * taskset.tick_ns
+        else:
+            cost = _api_cost_ns(step, costs)
+        if step.kind != "lock":
+            held = {m: t + cost for m, t in held.items()}
         if step.kind == "lock" or (step.kind == "suspend_all" and not depth):
             held[step.arg] = 0
         elif (step.kind == "unlock" or (step.kind == "resume_all" and depth == 1)) and step.arg in held:
             out.append((step.arg, held.pop(step.arg)))
-        elif step.kind in ("compute", "delay"):
-            cost = step.arg if step.kind == "compute" else step.arg * tick_ns
-            held = {m: t + cost for m, t in held.items()}
         depth += (step.kind == "suspend_all") - (step.kind == "resume_all")
     return out
+
+
+STEP_API_CALL = {"delay": "delay", "take": "take", "give": "give", "lock": "take", "unlock": "give",
+                 "suspend_all": "suspend_all", "resume_all": "resume_all", "set_bits": "set_bits",
+                 "clear_bits": "clear_bits", "wait_bits": "wait_bits",
+                 **{kind: "send" for kind in TIMER_STEP_KINDS}}  # a timer command is a send to TmrQ
+
+
+def _api_costs(taskset: TaskSet) -> dict[str, int]:
+    return taskset.kernel.get("api_costs_ns", {})
+
+
+def _api_cost_ns(step: Step, costs: dict[str, int]) -> int:
+    """The API cost (api_costs.py) the kernel charges for one step's call."""
+    return costs.get(STEP_API_CALL.get(step.kind, ""), 0)
+
+
+def _steps_api_cost_ns(steps: tuple[Step, ...], costs: dict[str, int]) -> int:
+    """Every call of one pass: a job (one segment) pays at most this much API cost."""
+    return sum(_api_cost_ns(step, costs) for step in steps)
 
 
 def _blocking_ns(task: TaskSpec, taskset: TaskSet) -> int:
     ceilings: dict[str, int] = {}
     for other in taskset.tasks:
-        for mutex, _ in _critical_sections(other, taskset.tick_ns):
+        for mutex, _ in _critical_sections(other, taskset):
             ceilings[mutex] = max(ceilings.get(mutex, 0), other.priority)
     if SCHEDULER_LOCK in ceilings:     # no task runs while the scheduler is suspended
         ceilings[SCHEDULER_LOCK] = max(t.priority for t in taskset.tasks)
     lower = [(o.name, m, ceilings[m], length) for o in taskset.tasks if o.priority < task.priority
-             for m, length in _critical_sections(o, taskset.tick_ns)]
+             for m, length in _critical_sections(o, taskset)]
     return pip_blocking_ns(task.priority, lower)
 
 
@@ -494,17 +522,24 @@ def _rta_task(task: TaskSpec, taskset: TaskSet) -> RtaTask:
     # the timer ISR's give can be delayed by every other ISR once: release jitter
     isr_jitter = max(0, sum(x.cost_ns for x in interferers(taskset)) - _isr_cost_ns(taskset))
     blocking = _blocking_ns(task, taskset)
+    costs = _api_costs(taskset)
     if task.is_periodic:
-        return RtaTask(task.name, task.priority, task.wcet_ns or 0, task.period_ns, task.deadline_ns,
-                       jitter_ns=isr_jitter, blocking_ns=blocking)
+        # A job is its compute and the take that ends it; the first job also pays
+        # the task's first take (its release came before the task ran): two takes.
+        return RtaTask(task.name, task.priority, (task.wcet_ns or 0) + 2 * costs.get("take", 0),
+                       task.period_ns, task.deadline_ns, jitter_ns=isr_jitter, blocking_ns=blocking)
+    wcet = (segment_wcet_ns(task) or 0) + _steps_api_cost_ns(task.body or (), costs)
     if _waits_on(task) or release_kind(task) != "delay":
-        return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0, None, task.deadline_ns)
-    return RtaTask(task.name, task.priority, segment_wcet_ns(task) or 0,
+        return RtaTask(task.name, task.priority, wcet, None, task.deadline_ns)
+    # min_inter_release_ns leaves the API costs out: they only lengthen the separation
+    return RtaTask(task.name, task.priority, wcet,
                    min_inter_release_ns(task, taskset.tick_ns), task.deadline_ns, blocking_ns=blocking)
 
 
 def _isr_cost_ns(taskset: TaskSet) -> int:
-    return int(taskset.kernel.get("isr_entry_ns", 0)) + int(taskset.kernel.get("isr_exit_ns", 0))
+    """One timer ISR: entry, exit and its xSemaphoreGiveFromISR's API cost."""
+    return (int(taskset.kernel.get("isr_entry_ns", 0)) + int(taskset.kernel.get("isr_exit_ns", 0))
+            + _api_costs(taskset).get("give_from_isr", 0))
 
 
 def interferers(taskset: TaskSet) -> list[Interferer]:
@@ -534,7 +569,8 @@ def _timer_rta_tasks(taskset: TaskSet) -> list[RtaTask]:
     for spec in taskset.timers:
         arrives = spec.start and spec.name not in commanded
         out.append(RtaTask(f"{TIMER_TASK_NAME}:{spec.name}", priority,
-                           sum(s.arg for s in spec.callback if s.kind == "compute"),
+                           sum(s.arg for s in spec.callback if s.kind == "compute")
+                           + _steps_api_cost_ns(spec.callback, _api_costs(taskset)),
                            spec.period_ticks * taskset.tick_ns if arrives else None))
     return out
 
