@@ -57,6 +57,8 @@ def write_run(root: Path, run_id: str, port: int, state="running") -> Path:
 def test_wire_format_quirks():
     assert format_frame(frame(0x123, b"", 1.0)) == "< frame 123 1.000000  >"      # two spaces
     assert format_frame(frame(0x1ABCDEF, b"\xde\xad", 2.5, ext=True)) == "< frame 01ABCDEF 2.500000 DEAD >"
+    # a frame at a half microsecond (t_ns = 3 702 290 500) is stamped as the can.log writer stamps it
+    assert format_frame(frame(0x210, b"", 3_702_290_500 / 1e9)) == "< frame 210 3.702291  >"
 
 
 def test_refuses_non_loopback():

@@ -47,9 +47,13 @@ def require_loopback(host: str) -> None:
 
 
 def format_frame(msg: can.Message) -> str:
-    """One bus frame in socketcand rawmode syntax, stamped with ``msg.timestamp``."""
-    t_us = round((msg.timestamp or 0.0) * 1e6)
-    stamp = f"{t_us // 1_000_000}.{t_us % 1_000_000:06d}"
+    """One bus frame in socketcand rawmode syntax, stamped with ``msg.timestamp``.
+
+    The stamp is the float formatted as the run's can.log writes it
+    (can.CanutilsLogWriter: ``f"{timestamp:f}"``), so a frame at a half
+    microsecond rounds the same way in both (round(t * 1e6) would not).
+    """
+    stamp = f"{msg.timestamp or 0.0:f}"
     can_id = f"{msg.arbitration_id:08X}" if msg.is_extended_id else f"{msg.arbitration_id:03X}"
     data = "" if msg.is_remote_frame else bytes(msg.data[: msg.dlc]).hex().upper()
     word = "error" if msg.is_error_frame else "frame"
