@@ -586,3 +586,14 @@ def test_random_task_sets_account_cpu_exactly_and_respect_priorities(specs, slic
             ready = [prio[n] for n, s in state.items() if s == "ready"]
             assert len(run) == 1
             assert not ready or max(ready) <= prio[run[0]], (t, state)
+
+
+def test_a_task_suspended_while_on_the_pending_ready_list_stays_suspended():
+    k = Kernel()
+    s = k.create_binary_semaphore("s")
+    k.create_task("w", 2, seq(take(s), compute(MS)))
+    k.create_task("l", 1, seq(compute(MS // 10), suspend_all(), give(s), suspend("w"), resume_all(),
+                              compute(MS)))
+    k.run_until(3 * MS)
+    assert k.task("w").state == "suspended" and k.task("l").state == "deleted"
+    assert not any(e.kind == "sem_take" for e in k.trace)     # w never ran again

@@ -95,7 +95,9 @@ def _kib(n_bytes: int) -> str:
 
 class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls, TaskInfoCalls):
     """The kernel and its virtual CPU. See the module docstring for the rules;
-    the semaphore, queue and mutex calls are in sync.py."""
+    the semaphore, queue and mutex calls are in sync.py, scheduler suspension in
+    sched_lock.py, software timers in soft_timers.py, event groups in
+    event_groups.py, uxTaskGetStackHighWaterMark in task_info.py."""
 
     def __init__(self, config: KernelConfig | None = None) -> None:
         self.config = cfg = config or KernelConfig()

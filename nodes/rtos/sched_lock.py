@@ -33,7 +33,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .objects import KernelError, Task
+from .objects import BLOCKED, KernelError, Task
 from .syscalls import ResumeAll, SuspendAll
 
 
@@ -67,6 +67,8 @@ class SchedulerLockCalls:
         if self._sched_suspended:
             return False
         for woken in self._pending_ready:
+            if woken.state is not BLOCKED:
+                continue                 # vTaskSuspend took it off xPendingReadyList meanwhile
             self._make_ready(woken)
             if woken.priority > self.current.priority:
                 self._yield_pending = True

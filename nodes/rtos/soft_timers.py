@@ -285,6 +285,9 @@ class SoftwareTimerCalls:
         timer = SoftwareTimer(name, period_ticks, bool(auto_reload), callback, service)
         self._objects[name] = timer
         if start:
+            if self.started:
+                raise ConfigError(f"timer {name!r}: start=True is xTimerStart before the scheduler "
+                                  "starts; once it runs, a task starts the timer (timer_start)")
             if len(service.queue.items) >= service.queue.length:
                 raise ConfigError(f"timer {name!r}: the timer command queue is full "
                                   f"(timer_queue_length={service.queue.length})")
