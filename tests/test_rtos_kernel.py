@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import time
 from pathlib import Path
 
@@ -17,7 +18,12 @@ from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
     give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, sample_inputs,
     send_from_isr, suspend, take, unlock,
+
+
+    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, resume_all,
+    send_from_isr, set_bits_from_isr, suspend, suspend_all, take, unlock,
 )
+from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
 
 from nodes.rtos.taskset import build_kernel, load_taskset
@@ -229,6 +235,29 @@ def test_unlock_by_a_task_that_does_not_hold_the_mutex_is_refused():
     k.create_task("owner", 2, seq(lock(m), delay(5)))
     k.create_task("thief", 1, seq(unlock(m)))
     with pytest.raises(KernelError, match="held by 'owner'"):
+        k.run_until(MS)
+
+
+@pytest.mark.parametrize("body, match", [
+    (seq(suspend_all(), delay(1)), "blocks with the scheduler suspended"),
+    (seq(resume_all()), "resume_all without suspend_all"),
+])
+def test_scheduler_suspension_misuse_is_refused(body, match):
+    k = Kernel()
+    k.create_task("t", 1, body)
+    with pytest.raises(KernelError, match=match):
+        k.run_until(MS)
+
+
+def test_event_bits_from_an_isr_need_the_timer_service():
+    k = Kernel()
+    g = k.create_event_group("g")
+
+    def isr():
+        yield set_bits_from_isr(g, 1)
+    k.create_interrupt("irq", 5, isr)
+    k.schedule_hardware(10, lambda: k.pend_interrupt("irq"))
+    with pytest.raises(KernelError, match="needs the timer service task"):
         k.run_until(MS)
 
 
@@ -528,14 +557,17 @@ def test_random_task_sets_account_cpu_exactly_and_respect_priorities(specs, slic
     cpu, running, last = _cpu_per_task(k.trace)
     if running is not None:       # the task running at the end has run up to now
         cpu[running] = cpu.get(running, 0) + k.now_ns - last
-    first = next(e.name for e in k.trace if e.kind == "task_state" and e.arg == "running")
-    for name in asked:
-        # Every compute requested was consumed exactly, except what is left now;
-        # each switch into the task (but the scheduler's first) costs one switch.
-        switches_in = sum(1 for e in k.trace if e.kind == "task_state" and e.name == name
-                          and e.arg == "running") - (name == first)
-        charged = asked[name] + switches_in * cost["context_switch_ns"]
-        assert cpu.get(name, 0) == charged - k.task(name).remaining
+    # the idle task's one endless compute, once its body has started
+    idle_started = inspect.getgeneratorstate(k.task("idle").gen) != inspect.GEN_CREATED
+    asked["idle"] = _FOREVER_NS if idle_started else 0
+    switches_in = sum(1 for e in k.trace if e.kind == "task_state" and e.arg == "running") - 1
+    # Every compute requested was consumed exactly, except what is left now; the
+    # rest of each task's CPU is switch cost, and each switch (but the
+    # scheduler's first) costs one, charged to the incoming task or, if that
+    # task is switched out before it ran it, handed on to the next one.
+    overhead = {name: cpu.get(name, 0) + k.task(name).remaining - asked[name] for name in asked}
+    assert all(ns >= 0 for ns in overhead.values()), overhead
+    assert sum(overhead.values()) == switches_in * cost["context_switch_ns"]
 
     # Fixed-priority preemption: after each instant, no ready task outranks the
     # running one by effective priority (ISR gives use portYIELD_FROM_ISR; the
@@ -651,3 +683,14 @@ def test_next_code_skips_ticks_that_wake_nothing():
     assert k.next_code_ns() == 300_000                 # the compute's end
     k.run_until(300_001)                              # blocked until tick 5; the idle task runs
     assert k.next_event_ns() == MS and k.next_code_ns() == 5 * MS
+
+
+def test_a_task_suspended_while_on_the_pending_ready_list_stays_suspended():
+    k = Kernel()
+    s = k.create_binary_semaphore("s")
+    k.create_task("w", 2, seq(take(s), compute(MS)))
+    k.create_task("l", 1, seq(compute(MS // 10), suspend_all(), give(s), suspend("w"), resume_all(),
+                              compute(MS)))
+    k.run_until(3 * MS)
+    assert k.task("w").state == "suspended" and k.task("l").state == "deleted"
+    assert not any(e.kind == "sem_take" for e in k.trace)     # w never ran again

@@ -16,9 +16,10 @@ from __future__ import annotations
 import pytest
 
 from nodes.rtos import (
-    DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, compute, delay, delay_until, give,
-    give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume, send,
-    suspend, take, unlock,
+    DelayUntilRef, Kernel, KernelConfig, PeriodicTimer, clear_bits, compute, delay, delay_until,
+    give, give_from_isr, lock, notify_give, notify_give_from_isr, notify_take, receive, resume,
+    resume_all, send, set_bits, set_bits_from_isr, stack_high_water_mark, suspend, suspend_all,
+    take, timer_change_period, timer_reset_from_isr, timer_start, timer_stop, unlock, wait_bits,
 )
 from nodes.rtos.trace import TraceEvent
 
@@ -76,6 +77,15 @@ def once(*calls):
         for call in calls:
             yield call
         yield suspend()
+    return body
+
+
+def take_loop(sem, ns):
+    """A body that takes ``sem`` and computes ``ns``, forever."""
+    def body():
+        while True:
+            yield take(sem)
+            yield compute(ns)
     return body
 
 
@@ -363,6 +373,34 @@ def mutex_timeout_disinherits(k):
 
 
 @scenario(until=5 * MS)
+def mutex_give_with_waiter_after_disinherit(k):
+    """
+    0 H running; H blocked; L running; mutex_lock A L; mutex_lock B L
+    1000000 L ready; W running; W blocked; L running
+    2000000 H ready; L ready; H running; priority L 3; H blocked; L running
+    2500000 mutex_unlock A L; H ready
+    2700000 mutex_unlock B L; priority L 1; W ready
+    3000000 L ready; H running; mutex_lock A H
+    3500000 mutex_unlock A H; H suspended; L running
+    3700000 L suspended; W running; mutex_lock B W; W suspended; idle running
+    """
+    # Issue 11 item 1. L (P1) holds A and B; the 1 ms time slice lets W (P1)
+    # block on B (equal priority: no inheritance). H (P3) wakes at tick 2 and
+    # blocks on A: L inherits P3. Giving A keeps P3 (B still held) and readies
+    # H without a switch (3 > 3 is false). Giving B drops L to P1 and readies
+    # W: a task waits, so only xTaskRemoveFromEventList decides (W 1 > L 1 is
+    # false) and L keeps the CPU at P1 with H (P3) ready, until the tick at
+    # 3 ms finds two tasks in L's ready list and switches: to H, the highest.
+    # L, still first in the P1 list, runs before W when H suspends.
+    a = k.create_mutex("A")
+    b = k.create_mutex("B")
+    k.create_task("L", 1, once(lock(a), lock(b), compute(5 * MS // 2), unlock(a),
+                               compute(200_000), unlock(b), compute(MS // 2)))
+    k.create_task("W", 1, once(lock(b)))
+    k.create_task("H", 3, once(delay(2), lock(a), compute(MS // 2), unlock(a)))
+
+
+@scenario(until=5 * MS)
 def queue_receive_timeout_and_full_send(k):
     """
     0 C running; C blocked; P running
@@ -579,12 +617,7 @@ def isr_entry_exit_cost(k):
         yield give_from_isr(s)
     k.create_interrupt("irq", 5, isr)
     k.create_task("L", 1, once(compute(10 * MS)))
-
-    def h():
-        while True:
-            yield take(s)
-            yield compute(100_000)
-    k.create_task("H", 2, h, release=s)
+    k.create_task("H", 2, take_loop(s, 100_000), release=s)
     hw_at(k, 100_000, "irq")
 
 
@@ -608,6 +641,73 @@ def same_instant_irq_and_systick_order(k):
     k.create_interrupt("t5", 5, isr)
     PeriodicTimer(k, "t7", period_ns=MS, offset_ns=MS)
     hw_at(k, 2 * MS, "t5")
+
+
+def _release_on_a_tick(k):
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    k.create_task("L", 1, once(compute(2 * MS)))
+    k.create_task("K", 2, take_loop(s, MS // 2))
+    k.create_task("D", 2, once(delay(1), compute(300_000)))
+    hw_at(k, MS, "irq")
+
+
+@scenario(until=3 * MS, ticks=True)
+def pendsv_before_systick_at_one_instant(k):
+    """
+    0 D running; D blocked; K running; K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; L ready; K running; tick tick 1; D ready; K ready; D running
+    1300000 D suspended; K running; sem_take s K
+    1800000 K blocked; L running
+    2000000 tick tick 2
+    2800000 L suspended; idle running
+    """
+    # Issue 11 item 2, the Cortex-M3 order. At 1 ms the timer IRQ (level 5) and
+    # SysTick pend together; the ISR readies K (P2 > L) and pends PendSV. PendSV
+    # (exception 14) and SysTick (15) share the lowest level, so PendSV goes
+    # first: K is switched in before the tick. The tick then wakes D (P2, equal:
+    # no switch for the wake) but finds K and D in K's ready list: the time
+    # slice pends a second switch and D (after K's pxIndex) runs; K gets 0 ns
+    # and its take completes only when D ends. K's job: 1 ms -> 1.8 ms.
+    _release_on_a_tick(k)
+
+
+@scenario(until=3 * MS, ticks=True, context_switch_ns=10_000)
+def second_switch_at_one_instant_pays_the_first(k):
+    """
+    0 D running; D blocked; K running
+    10000 K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; L ready; K running; tick tick 1; D ready; K ready; D running
+    1320000 D suspended; K running
+    1330000 sem_take s K
+    1830000 K blocked; L running
+    2000000 tick tick 2
+    2860000 L suspended; idle running
+    """
+    # The hardware-order set with 10 us per switch. At 1 ms K is switched in
+    # and out again before it ran its switch cost: both PendSVs precede D's
+    # work (D starts at 1.02 ms, ends at 1.32 ms), and K pays only the switch
+    # back to it. L has 2 ms - 0.98 ms left at 1.83 ms, after its 10 us switch.
+    _release_on_a_tick(k)
+
+
+@scenario(until=3 * MS, ticks=True, tick_before_pendsv=True)
+def systick_before_pendsv_option(k):
+    """
+    0 D running; D blocked; K running; K blocked; L running
+    1000000 isr_enter irq; sem_give s irq; K ready; isr_exit irq; tick tick 1; D ready; L ready; K running; sem_take s K
+    1500000 K blocked; D running
+    1800000 D suspended; L running
+    2000000 tick tick 2
+    2800000 L suspended; idle running
+    """
+    # The same set with tick_before_pendsv: SysTick runs before the pended
+    # PendSV, so the tick sees L running (alone at P1: no slice) and one switch
+    # picks from [K, D]: K, the first in the list. K's job: 1 ms -> 1.5 ms.
+    _release_on_a_tick(k)
 
 
 @scenario(until=3 * MS)
@@ -772,6 +872,255 @@ def notify_give_counts_and_preempts(k):
     k.create_task("H", 2, h)
 
 
+@scenario(until=3_500_000, ticks=True)
+def scheduler_suspension_pends_wakes_and_ticks(k):
+    """
+    0 D running; D blocked; H running; H blocked; L running
+    500000 sched_suspend L 1
+    1000000 isr_enter irq; sem_give s irq; isr_exit irq; tick_pended tick 1
+    2000000 tick_pended tick 2
+    2500000 sched_resume L 0; H ready; tick tick 1; tick tick 2; D ready; L ready; H running; sem_take s H
+    2700000 H blocked; D running
+    2800000 D suspended; L running; mark yielded True
+    3000000 tick tick 3
+    3300000 L suspended; idle running
+    """
+    # L suspends the scheduler from 0.5 to 2.5 ms. The ISR's give at 1 ms wakes
+    # H (P2) onto xPendingReadyList; its PendSV finds the scheduler suspended
+    # (xYieldPending, no switch). Ticks 1 and 2 only count xPendedTicks. At
+    # xTaskResumeAll H goes to its ready list, then the two pended ticks run
+    # at once (tick 2 wakes D, delayed to tick 2), and L yields: H, first in
+    # the P2 list, then D, then L with xAlreadyYielded = pdTRUE.
+    s = k.create_binary_semaphore("s")
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+
+    def low():
+        yield compute(MS // 2)
+        yield suspend_all()
+        yield compute(2 * MS)
+        yielded = yield resume_all()
+        k.mark("yielded", yielded)
+        yield compute(MS // 2)
+        yield suspend()
+    k.create_task("L", 1, low)
+    k.create_task("H", 2, take_loop(s, 200_000))
+    k.create_task("D", 2, once(delay(2), compute(100_000)))
+    hw_at(k, MS, "irq")
+
+
+@scenario(until=2 * MS)
+def scheduler_suspension_nests_and_resume_without_yield(k):
+    """
+    0 W running; W blocked; A running; sched_suspend A 1; sched_suspend A 2; sem_give s A
+    500000 sched_resume A 1; mark yielded False; sched_resume A 0; W ready; mark yielded False
+    1000000 A ready; W running; sem_take s W; W suspended; A running
+    1500000 A suspended; idle running
+    """
+    # Calls nest: only the outer resume moves W (equal priority) to its ready
+    # list, and it does not yield (1 > 1 is false): W runs at the 1 ms slice.
+    s = k.create_binary_semaphore("s")
+
+    def a():
+        yield suspend_all()
+        yield suspend_all()
+        yield give(s)
+        yield compute(MS // 2)
+        for _ in range(2):
+            yielded = yield resume_all()
+            k.mark("yielded", yielded)
+        yield compute(MS)
+        yield suspend()
+    k.create_task("A", 1, a)
+    k.create_task("W", 1, once(take(s)))
+
+
+@scenario(until=8 * MS, timer_task_priority=3)
+def software_timer_auto_reload_change_period_stop(k):
+    """
+    0 TmrSvc running; TmrSvc blocked; T running
+    500000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink start; TmrSvc blocked; T running; mark started True
+    2000000 TmrSvc ready; T ready; TmrSvc running; timer_expired blink 1
+    2100000 TmrSvc blocked; T running
+    3600000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink change_period; TmrSvc blocked; T running
+    6000000 TmrSvc ready; T ready; TmrSvc running; timer_expired blink 2
+    6100000 TmrSvc blocked; T running
+    6700000 sem_give TmrQ T; TmrSvc ready; T ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command blink stop; TmrSvc blocked; T running; T suspended; idle running
+    """
+    # The daemon (P3, created after idle: it starts first) waits on TmrQ with
+    # no timer active. xTimerStart at 0.5 ms (tick 0) preempts T and sets the
+    # expiry to tick 0 + 2; the daemon waits 2 ticks. At tick 2 it runs the
+    # callback (100 us) and reloads at 4. xTimerChangePeriod(3) at 3.6 ms
+    # (tick 3) re-inserts at 3 + 3 = 6, so tick 4 passes. The stop at 6.7 ms
+    # (T: 3 ms of compute less the two preemptions) leaves no active timer.
+    def tick_work(timer):
+        yield compute(100_000)
+    blink = k.create_timer("blink", period_ticks=2, auto_reload=True, callback=tick_work)
+
+    def t():
+        yield compute(MS // 2)
+        ok = yield timer_start(blink)
+        k.mark("started", ok)
+        yield compute(3 * MS)
+        yield timer_change_period(blink, 3)
+        yield compute(3 * MS)
+        yield timer_stop(blink)
+        yield suspend()
+    k.create_task("T", 1, t)
+
+
+@scenario(until=6 * MS, timer_task_priority=2)
+def software_timer_catch_up_and_one_shot_from_isr(k):
+    """
+    0 H running
+    2500000 H suspended; TmrSvc running; sem_take TmrQ TmrSvc; timer_command fast start; timer_expired fast 1
+    2550000 timer_expired fast 2
+    2600000 TmrSvc blocked; idle running
+    3000000 TmrSvc ready; idle ready; TmrSvc running; timer_expired fast 3
+    3050000 sem_give TmrQ TmrSvc; sem_take TmrQ TmrSvc; timer_command fast stop; TmrSvc blocked; idle running
+    3500000 isr_enter irq; sem_give TmrQ irq; TmrSvc ready; isr_exit irq; idle ready; TmrSvc running; sem_take TmrQ TmrSvc; timer_command once reset; TmrSvc blocked; idle running
+    5000000 TmrSvc ready; idle ready; TmrSvc running; timer_expired once 1; TmrSvc blocked; idle running
+    """
+    # "fast" (1 tick, auto-reload) is started before the scheduler (command
+    # tick 0); H (P3) keeps the daemon (P2) out until 2.5 ms (tick 2). The start
+    # command then finds expiry 1 and 2 passed: two callbacks at once
+    # (prvInsertTimerInActiveList + prvReloadTimer), next expiry 3. The third
+    # callback stops its own timer through the queue. xTimerResetFromISR at
+    # 3.5 ms (tick 3) arms the one-shot "once" for tick 5; it has no callback.
+    def fast_work(timer):
+        yield compute(50_000)
+        if timer.expired_count == 3:
+            yield timer_stop(timer)
+    k.create_task("H", 3, once(compute(5 * MS // 2)))
+    k.create_timer("fast", period_ticks=1, callback=fast_work, start=True)
+    one_shot = k.create_timer("once", period_ticks=2, auto_reload=False)
+
+    def isr():
+        yield timer_reset_from_isr(one_shot)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, 3_500_000, "irq")
+
+
+def _wait_and_mark(k, group, bits, **options):
+    def body():
+        got = yield wait_bits(group, bits, **options)
+        k.mark(k.current.name, got)
+        yield suspend()
+    return body
+
+
+@scenario(until=5 * MS)
+def event_group_set_wait_clear_and_timeout(k):
+    """
+    0 B running; eg_wait g B; B blocked; A running; eg_wait g A; A blocked; C running
+    1000000 eg_set g 1; eg_wake g B; B ready; C ready; B running; mark B 1; B suspended; C running; mark set 1
+    2000000 eg_set g 3; eg_wake g A; A ready; eg_clear g 0; C ready; A running; mark A 3; A suspended; C running; mark set 0; eg_wait g C; C blocked; idle running
+    4000000 C ready; idle ready; C running; eg_timeout g C; mark wait 0; eg_set g 8; eg_clear g 0; mark got 8; eg_clear g 0; mark cleared 0; C suspended; idle running
+    """
+    # B (P3) waits for any of bit 0 without clearing, A (P2) for all of bits
+    # 0-1 with clear-on-exit; both block. C's set of bit 0 wakes only B, which
+    # outranks C (xTaskResumeAll yields). Setting bit 1 wakes A with the bits
+    # as they were (3) and then clears A's bits: C's set returns 0. C's wait
+    # for bit 2 with a 2-tick timeout returns the bits at tick 4 (0); a wait
+    # already satisfied returns at once and clears; clear_bits returns the
+    # bits before its clear.
+    g = k.create_event_group("g")
+
+    def c():
+        yield compute(MS)
+        for bit in (1, 2):
+            result = yield set_bits(g, bit)
+            k.mark("set", result)
+            if bit == 1:
+                yield compute(MS)
+        result = yield wait_bits(g, 4, timeout_ticks=2)
+        k.mark("wait", result)
+        yield set_bits(g, 8)
+        result = yield wait_bits(g, 8)
+        k.mark("got", result)
+        result = yield clear_bits(g, 1)
+        k.mark("cleared", result)
+        yield suspend()
+    k.create_task("C", 1, c)
+    k.create_task("A", 2, _wait_and_mark(k, g, 3, clear_on_exit=True, wait_for_all=True))
+    k.create_task("B", 3, _wait_and_mark(k, g, 1, clear_on_exit=False))
+
+
+@scenario(until=2 * MS, timer_task_priority=3)
+def event_group_set_from_isr_through_the_timer_task(k):
+    """
+    0 TmrSvc running; TmrSvc blocked; W running; eg_wait g W; W blocked; L running
+    500000 isr_enter irq; sem_give TmrQ irq; TmrSvc ready; isr_exit irq; L ready; TmrSvc running; sem_take TmrQ TmrSvc; eg_set g 1; eg_wake g W; W ready; eg_clear g 0; TmrSvc blocked; W running; mark W 1; W suspended; L running
+    1500000 L suspended; idle running
+    """
+    # xEventGroupSetBitsFromISR only queues vEventGroupSetBitsCallback for the
+    # timer service task (P3), which the ISR's yield switches to; the daemon
+    # sets the bit in task context and wakes W (P2, below the daemon: W runs
+    # when the daemon blocks again).
+    g = k.create_event_group("g")
+    k.timer_service()
+    k.create_task("L", 1, once(compute(3 * MS // 2)))
+    k.create_task("W", 2, _wait_and_mark(k, g, 1))
+
+    def isr():
+        yield set_bits_from_isr(g, 1)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, MS // 2, "irq")
+
+
+@scenario(until=2 * MS)
+def stack_high_water_mark_against_the_configured_size(k):
+    """
+    0 T running; stack T 100
+    200000 mark hwm 39; stack T 300
+    400000 mark hwm 0; mark idle 112; T blocked; mark stack_overflow T; idle running
+    1000000 T ready; idle ready; T running; T suspended; idle running
+    """
+    # uxTaskGetStackHighWaterMark in words: (256 - 100) / 4 = 39 after the
+    # first segment; the 300 B segment overflows the 256 B stack (0 words
+    # left), which configCHECK_FOR_STACK_OVERFLOW reports when T is switched
+    # out. The idle task (512 B) holds one 64 B context frame: 112 words.
+    def t():
+        for depth in (100, 300):
+            yield compute(MS // 5, stack_bytes=depth)
+            words = yield stack_high_water_mark()
+            k.mark("hwm", words)
+        words = yield stack_high_water_mark("idle")
+        k.mark("idle", words)
+        yield delay(1)
+        yield suspend()
+    k.create_task("T", 1, t, stack_bytes=256)
+
+
+@scenario(until=4 * MS, api_costs_ns={"take": 10_000, "give": 20_000, "give_from_isr": 5_000})
+def api_call_costs_are_paid_before_the_effect(k):
+    """
+    0 H running
+    10000 H blocked; L running
+    1030000 sem_give s L; H ready; L ready; H running; sem_take s H
+    1540000 H blocked; L running
+    2540000 L suspended; idle running
+    3000000 isr_enter irq
+    3005000 sem_give s irq; H ready; isr_exit irq; idle ready; H running; sem_take s H
+    3515000 H blocked; idle running
+    """
+    # Each take costs 10 us, each give 20 us, the ISR's give 5 us, before the
+    # call acts: H blocks 10 us after it starts its take; L's give wakes H at
+    # 1 ms + 30 us; H's woken take re-checks without paying again (its 0.5 ms
+    # then run to 1.53 ms, the next take to 1.54 ms). L's last 1 ms ends at
+    # 2.54 ms. The ISR at 3 ms gives after 5 us.
+    s = k.create_binary_semaphore("s")
+    k.create_task("L", 1, once(compute(MS), give(s), compute(MS)))
+    k.create_task("H", 2, take_loop(s, MS // 2))
+
+    def isr():
+        yield give_from_isr(s)
+    k.create_interrupt("irq", 5, isr)
+    hw_at(k, 3 * MS, "irq")
+
+
 def _table2_first_jobs(k):
     kin = k.create_binary_semaphore("kin_release")
     mot = k.create_binary_semaphore("motor_release")
@@ -832,7 +1181,7 @@ def table2_first_21_ms(k):
     10002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; idle ready; motor running; sem_take motor_release motor
     10402000 job_end motor; motor blocked; idle running
     20000000 isr_enter motor_timer
-    20002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; release accel; accel ready; idle ready; motor running; sem_take motor_release motor
+    20002000 sem_give motor_release motor_timer; release motor; motor ready; isr_exit motor_timer; idle ready; motor running; release accel; accel ready; sem_take motor_release motor
     20402000 job_end motor; motor blocked; accel running; mutex_lock i2c accel
     20702000 mutex_unlock i2c accel; job_end accel; accel blocked; idle running
     """
@@ -842,7 +1191,9 @@ def table2_first_21_ms(k):
     # first takes succeed at once. compass and accel share the I2C mutex at P1:
     # the 3 ms slice hands the CPU to accel, which blocks on the mutex without
     # inheritance (equal priority). At 20 ms the tick waits behind the motor ISR
-    # (level 5 before SysTick), then wakes accel, which runs after motor.
+    # (level 5 before SysTick); the PendSV the ISR pends is taken before it
+    # (exception 14 before 15), so motor is switched in first; then the tick
+    # wakes accel (P1, no switch), which runs after motor.
     _table2_first_jobs(k)
 
 

@@ -9,10 +9,12 @@ entry and 10 exit).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from network.errors import ConfigError
+
+from .api_costs import check_api_costs
 
 NS_PER_S = 1_000_000_000
 
@@ -44,6 +46,21 @@ class KernelConfig:
     max_syscall_nvic_priority  configMAX_SYSCALL_INTERRUPT_PRIORITY as an NVIC level
                              (PSoC template 0xBF = level 5): ISRs more urgent than this
                              must not call ...FromISR functions.
+    tick_before_pendsv       False (the Cortex-M3 order): PendSV and SysTick share the
+                             lowest level (port.c lines 56-57, 390-391), so a pending
+                             PendSV (exception 14) is taken before the SysTick
+                             (exception 15) and the level-7 IRQs of the same instant;
+                             True: the emulator's former order, SysTick (and every
+                             other exception) first, PendSV last, so a switch sees
+                             the tick's effects.
+    timer_task_priority      configTIMER_TASK_PRIORITY of the timer service task "Tmr Svc"
+                             (created only if the firmware creates a software timer or
+                             pends a function call); must be below max_priorities then.
+    timer_queue_length       configTIMER_QUEUE_LENGTH: the timer command queue "TmrQ".
+    timer_task_stack_bytes   configTIMER_TASK_STACK_DEPTH of the timer service task, in bytes.
+    api_costs_ns             CPU ns per kernel API call by name ({"give": 6250, ...}), paid
+                             by the caller before the call's effect; empty = free
+                             (api_costs.py, with Cortex-M3 reference figures).
     """
 
     tick_hz: int = 1000
@@ -60,11 +77,17 @@ class KernelConfig:
     resume_preempts_equal: bool = False
     idle_should_yield: bool = True
     max_syscall_nvic_priority: int = 5
+    tick_before_pendsv: bool = False
+    timer_task_priority: int = 7
+    timer_queue_length: int = 10
+    timer_task_stack_bytes: int = 512
+    api_costs_ns: dict[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("tick_hz", "context_switch_ns", "tick_isr_ns", "isr_entry_ns",
                      "isr_exit_ns", "sram_bytes", "kernel_heap_overhead_bytes",
-                     "idle_stack_bytes", "max_priorities", "max_syscall_nvic_priority"):
+                     "idle_stack_bytes", "max_priorities", "max_syscall_nvic_priority",
+                     "timer_task_priority", "timer_queue_length", "timer_task_stack_bytes"):
             value = getattr(self, name)
             if type(value) is not int or value < 0:
                 raise ConfigError(f"kernel {name}={value!r}: must be a non-negative integer")
@@ -74,6 +97,9 @@ class KernelConfig:
                 "nanoseconds; use a rate that divides 1e9 (e.g. 100, 250, 500, 1000)")
         if self.max_priorities < 1:
             raise ConfigError("kernel max_priorities must be at least 1 (the idle priority)")
+        check_api_costs(self.api_costs_ns)
+        if self.timer_queue_length < 1:
+            raise ConfigError("kernel timer_queue_length must be at least 1 (configTIMER_QUEUE_LENGTH)")
 
     @property
     def tick_period_ns(self) -> int:

@@ -11,9 +11,8 @@ current task (pxCurrentTCB). Exceptions:
 - application interrupts, NVIC priority 0..7 (lower number = more urgent),
   exception number 16 + IRQn in creation order;
 - SysTick at level 7 (exception 15): xTaskIncrementTick;
-- PendSV at level 7: the context switch (vTaskSwitchContext), modelled as
-  taking place only when no other exception is active or pending
-  (tail-chained after the last one).
+- PendSV at level 7 (exception 14): the context switch (vTaskSwitchContext),
+  taken only when no exception is active (tail-chained after the last one).
 
 An exception preempts the running handler only if strictly more urgent
 (NVIC: equal priority never preempts). A task stays "running" while an ISR
@@ -24,13 +23,18 @@ Same-timestamp order, fixed and tested:
 1. hardware callbacks scheduled for that instant (FIFO), which may pend IRQs;
 2. the SysTick of that instant is pended;
 3. pending exceptions are taken by (NVIC priority, exception number), so a
-   level-5 IRQ runs before SysTick and SysTick before a level-7 IRQ;
-4. PendSV (the context switch) after every handler has exited;
+   level-5 IRQ runs before SysTick and SysTick before a level-7 IRQ; a pending
+   PendSV (7, 14) is taken, once no handler is active, before SysTick (7, 15)
+   and the level-7 IRQs: the Cortex-M3 order, so a switch pended by a timer ISR
+   happens before the tick of the same instant, which may pend a second one
+   (``tick_before_pendsv=True``: PendSV only after every pending exception);
+4. PendSV again if a handler pended it;
 5. task continuation last: a compute that ends exactly on a tick finishes
    after the tick's switch decision (it may be switched out with 0 ns left).
 
 Costs: ``context_switch_ns`` is charged as CPU time of the incoming task at each
-switch (so it shows as that task running and counts in its response time);
+switch (so it shows as that task running and counts in its response time;
+a task switched out before it ran that cost hands the rest to the next one);
 ``tick_isr_ns`` is the SysTick handler's whole cost; ``isr_entry_ns`` /
 ``isr_exit_ns`` frame every application ISR and lie inside its
 isr_enter/isr_exit records. The first task started by vTaskStartScheduler pays
@@ -59,6 +63,11 @@ from .objects import (
 )
 from .ready_list import ReadyList
 from .sync import SyncCalls
+from .sched_lock import SchedulerLockCalls
+from .soft_timers import SoftwareTimerCalls
+from .event_groups import EventGroupCalls
+from .task_info import TaskInfoCalls
+from .api_costs import cost_table
 from .syscalls import (
     PORT_MAX_DELAY, Compute, Delay, DelayUntil, Give, GiveFromIsr, JobEnd, NotifyGive,
     NotifyGiveFromIsr, NotifyTake, Receive, Resume, SampleInputs, Send, SendFromIsr, Suspend, Take,
@@ -69,6 +78,7 @@ from .trace import TraceEvent
 IDLE_NAME = "idle"
 SYSTICK_NAME = "SysTick"
 _SYSTICK_KEY = (7, 15)      # (NVIC level, exception number)
+_PENDSV_LEVEL = 7           # PendSV is exception 14 at the same (lowest) level
 _TASK_LEVEL = 256           # no exception active
 _FOREVER_NS = 1 << 62       # the idle task's endless compute (~146 years)
 _new_tuple = tuple.__new__
@@ -84,9 +94,11 @@ def _kib(n_bytes: int) -> str:
     return f"{n_bytes / 1024:g} KiB"
 
 
-class Kernel(SyncCalls):
+class Kernel(SyncCalls, SchedulerLockCalls, SoftwareTimerCalls, EventGroupCalls, TaskInfoCalls):
     """The kernel and its virtual CPU. See the module docstring for the rules;
-    the semaphore, queue and mutex calls are in sync.py."""
+    the semaphore, queue and mutex calls are in sync.py, scheduler suspension in
+    sched_lock.py, software timers in soft_timers.py, event groups in
+    event_groups.py, uxTaskGetStackHighWaterMark in task_info.py."""
 
     def __init__(self, config: KernelConfig | None = None) -> None:
         self.config = cfg = config or KernelConfig()
@@ -103,6 +115,8 @@ class Kernel(SyncCalls):
         self._ready_mask = 0                       # uxTopReadyPriority as a bitmap
         self._delayed: list[tuple[int, int, Task]] = []   # (wake tick, seq, task)
         self._delay_seq = 0
+        self._switched_in: tuple[Task, int, int] | None = None   # (task, remaining, charge)
+        self._api_costs = cost_table(cfg.api_costs_ns)           # call class -> ns (api_costs.py)
         self._heap: list[tuple[int, int, Callable[[], None]]] = []
         self._heap_seq = 0
         self._next_tick_ns = _FOREVER_NS
@@ -117,6 +131,8 @@ class Kernel(SyncCalls):
         self._cut_ns = _FOREVER_NS                 # run_until ends early at this instant
         self._task_handlers = {
             Compute: self._t_compute, Take: self._t_take, Give: self._t_give,
+            **self._sched_lock_calls(), **self._timer_calls(), **self._event_group_calls(),
+            **self._task_info_calls(),
             Delay: self._t_delay, DelayUntil: self._t_delay_until, Send: self._t_send,
             Receive: self._t_receive, Suspend: self._t_suspend, Resume: self._t_resume,
             JobEnd: self._t_job_end, NotifyGive: self._t_notify_give,
@@ -299,6 +315,8 @@ class Kernel(SyncCalls):
             raise ConfigError(f"task name {IDLE_NAME!r} is reserved for the idle task")
         self._tasks[IDLE_NAME] = idle
         self._add_new_task(idle)
+        if self._timer_service is not None:
+            self._create_timer_task()     # xTimerCreateTimerTask, after the idle task
         self.started = True
         self._next_tick_ns = self.now_ns + self.tick_period_ns
         cur = self.current
@@ -390,7 +408,8 @@ class Kernel(SyncCalls):
             heapq.heappop(heap)[2]()
         if self._next_tick_ns == t_ns:
             self._next_tick_ns = t_ns + self.tick_period_ns
-            if self._isr_stack or self._pending:
+            if self._isr_stack or self._pending or (
+                    self._pendsv and not self.config.tick_before_pendsv):
                 self._pend_systick()
             else:
                 self._take_systick()     # fast path: nothing to arbitrate against
@@ -449,6 +468,10 @@ class Kernel(SyncCalls):
             prio, _, isr = pending[0]
             if prio >= level:
                 break
+            if prio == _PENDSV_LEVEL and self._pendsv and not stack \
+                    and not self.config.tick_before_pendsv:
+                self._context_switch()   # PendSV (7, 14) outranks SysTick (7, 15), level-7 IRQs
+                continue
             del pending[0]
             if isr is None:
                 self._systick_pending = False
@@ -475,6 +498,9 @@ class Kernel(SyncCalls):
 
     def _increment_tick(self) -> None:
         """tasks.c xTaskIncrementTick (with configUSE_PREEMPTION = 1)."""
+        if self._sched_suspended:
+            self._tick_while_suspended()
+            return
         self.tick_count = tick = self.tick_count + 1
         self._emit("tick", "tick", tick)
         cur = self.current
@@ -506,6 +532,12 @@ class Kernel(SyncCalls):
         gen = run.gen
         send = run.send
         handlers = self._isr_handlers
+        if run.pending is not None:           # a call whose API cost has just been paid
+            handler, call = run.pending
+            run.pending = None
+            send = handler(run, call)
+            if send is STOP:
+                return
         while True:
             try:
                 call = gen.send(send)
@@ -522,6 +554,10 @@ class Kernel(SyncCalls):
             except KeyError:
                 raise KernelError(f"ISR {run.name!r} yielded {call!r}: ISRs may yield "
                                   "compute, give_from_isr, send_from_isr") from None
+            if self._api_costs and call.__class__ in self._api_costs:
+                run.remaining = self._api_costs[call.__class__]
+                run.pending = (handler, call)
+                return
             send = handler(run, call)
             if send is STOP:
                 return
@@ -545,7 +581,9 @@ class Kernel(SyncCalls):
         task.send = None
         gen = task.gen
         handlers = self._task_handlers
+        api_costs = self._api_costs
         calls = 0
+        self._switched_in = None           # it ran its switch-in cost to the end
         while True:
             calls += 1
             if calls > _MAX_CALLS_PER_INSTANT:
@@ -569,7 +607,12 @@ class Kernel(SyncCalls):
                 except KeyError:
                     raise KernelError(f"task {task.name!r} yielded {call!r}: tasks yield the "
                                       "calls of nodes.rtos.syscalls (compute, take, give, ...)") from None
-                result = handler(task, call)
+                if api_costs and call.__class__ in api_costs:
+                    task.remaining = api_costs[call.__class__]   # paid before the effect
+                    task.retry = (handler, (call,))
+                    result = STOP
+                else:
+                    result = handler(task, call)
             if result is STOP:
                 if self._pendsv:
                     self._context_switch()
@@ -584,6 +627,9 @@ class Kernel(SyncCalls):
 
     def _context_switch(self) -> None:
         """PendSV: vTaskSwitchContext (taskSELECT_HIGHEST_PRIORITY_TASK)."""
+        if self._sched_suspended:
+            self._switch_while_suspended()
+            return
         self._pendsv = False
         self._yield_pending = False
         top = self._ready_mask.bit_length() - 1
@@ -605,8 +651,30 @@ class Kernel(SyncCalls):
             self._emit("mark", "stack_overflow", old.name)
         new.state = RUNNING
         self._emit("task_state", new.name, RUNNING)
-        new.remaining += self.config.context_switch_ns
+        cost = self.config.context_switch_ns
+        if cost:
+            cost += self._hand_on_unpaid_switch(old)
+            new.remaining += cost
+            self._switched_in = (new, new.remaining, cost)
         self.current = new
+
+    def _hand_on_unpaid_switch(self, old: Task) -> int:
+        """The switch-in cost ``old`` has not run yet, taken off it and returned.
+
+        A task switched in and switched out again before it ran its whole
+        switch cost (the hardware order's second PendSV at a release on a tick,
+        or an ISR that readies a higher task during the switch) did not make the
+        CPU cheaper: the unpaid part precedes the next task, as the PendSV
+        handlers run back to back, and ``old`` does not pay it twice.
+        """
+        entry = self._switched_in
+        if entry is None or entry[0] is not old:
+            return 0
+        unpaid = entry[2] - (entry[1] - old.remaining)
+        if unpaid <= 0:
+            return 0
+        old.remaining -= unpaid
+        return unpaid
 
     def _ready_insert(self, task: Task) -> None:
         """prvAddTaskToReadyList without the trace record."""
@@ -632,6 +700,8 @@ class Kernel(SyncCalls):
 
     def _block(self, task: Task, wait_list: EventList | None, wake_tick: int | None) -> None:
         """vTaskPlaceOnEventList + prvAddCurrentTaskToDelayedList; then yield."""
+        if self._sched_suspended:
+            self._check_may_block(task)
         self._ready_remove(task)
         task.state = BLOCKED
         self._emit("task_state", task.name, BLOCKED)
@@ -651,7 +721,10 @@ class Kernel(SyncCalls):
         task = wait_list.pop_highest()
         task.wait_list = None
         task.delay_seq = None            # its delayed-list entry goes stale
-        self._make_ready(task)
+        if self._sched_suspended:
+            self._pend_ready(task)       # xPendingReadyList until xTaskResumeAll
+        else:
+            self._make_ready(task)
         return task.priority > self.current.priority
 
     def _wake_from_delayed_list(self, task: Task) -> None:
@@ -694,6 +767,7 @@ class Kernel(SyncCalls):
     def _t_compute(self, task: Task, call: Compute) -> Any:
         if call.stack_bytes > task.stack_used_bytes:
             task.stack_used_bytes = call.stack_bytes
+            self._emit("stack", task.name, call.stack_bytes)
         if call.ns:
             task.remaining = call.ns
             return STOP

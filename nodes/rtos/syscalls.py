@@ -7,8 +7,8 @@ back into the generator. Code between two yields takes no virtual time; only
 ``compute`` consumes CPU.
 
 Task calls: compute, take, give, delay, delay_until, send, receive, lock, unlock,
-suspend, resume, notify_give, notify_take, job_end.  ISR calls: compute,
-give_from_isr, send_from_isr, notify_give_from_isr.
+suspend, resume, notify_give, notify_take, suspend_all, resume_all, job_end.
+ISR calls: compute, give_from_isr, send_from_isr, notify_give_from_isr.
 """
 
 from __future__ import annotations
@@ -142,6 +142,14 @@ class NotifyTake:
     def __init__(self, clear_on_exit: bool, timeout: int) -> None:
         self.clear_on_exit = clear_on_exit
         self.timeout = timeout
+
+
+class SuspendAll:
+    __slots__ = ()
+
+
+class ResumeAll:
+    __slots__ = ()
 
 
 class JobEnd:
@@ -286,3 +294,18 @@ def sample_inputs(not_before_ns: int | None = None) -> SampleInputs:
     until the node has the plant's sample, then carries on as if it had never stopped.
     """
     return SampleInputs(not_before_ns)
+
+
+_SUSPEND_ALL = SuspendAll()
+_RESUME_ALL = ResumeAll()
+
+
+def suspend_all() -> SuspendAll:
+    """vTaskSuspendAll: no switch until the matching resume_all (calls nest);
+    ISRs still run, ticks are pended."""
+    return _SUSPEND_ALL
+
+
+def resume_all() -> ResumeAll:
+    """xTaskResumeAll: returns True if it yielded (xAlreadyYielded)."""
+    return _RESUME_ALL
