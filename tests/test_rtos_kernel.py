@@ -16,12 +16,8 @@ from hypothesis import strategies as st
 from network.errors import ConfigError
 from nodes.rtos import (
     PORT_MAX_DELAY, Kernel, KernelConfig, KernelError, PeriodicTimer, compute, delay, give,
-    give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, sample_inputs,
-    send_from_isr, suspend, take, unlock,
-
-
     give_from_isr, job_end, lock, notify_give, notify_take, receive, resume, resume_all,
-    send_from_isr, set_bits_from_isr, suspend, suspend_all, take, unlock,
+    sample_inputs, send_from_isr, set_bits_from_isr, suspend, suspend_all, take, unlock,
 )
 from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
