@@ -20,7 +20,8 @@ from typing import Any
 import msgpack
 import zenoh
 
-from network import keys, runs, zenoh_config
+from network import access, keys, runs, zenoh_config
+from network.errors import UserError
 from network.can.recorder import BusRecorder
 from network.can.socketcand import SocketcandServer
 from network.can.vcan_bridge import VcanBridge
@@ -277,7 +278,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vcan", default=None, help="also mirror the bus onto this SocketCAN interface")
     args = parser.parse_args(argv)
     stopping = stop_event()
-    session = open_session("hub", args.run_dir, zenoh_config.router_config(args.router))
+    try:
+        users = access.dictionary_file(args.run_dir)
+    except UserError as err:
+        setup_logging("hub").error("%s", err)
+        write_failure(args.run_dir, "hub", str(err), None, run_goes_on=False)
+        return 3
+    session = open_session("hub", args.run_dir,
+                           zenoh_config.router_config(args.router, users, access.acl(args.key_prefix)))
     token = hub = None
     try:
         token = session.liveliness().declare_token(keys.alive(args.key_prefix, "hub"))  # kept: dropping undeclares

@@ -23,7 +23,7 @@ from typing import Any
 
 import zenoh
 
-from network import keys, runs, scenario as scenarios, zenoh_config
+from network import access, keys, runs, scenario as scenarios, zenoh_config
 from network.errors import ConfigError, UserError
 from network.hub import parse_speed
 
@@ -185,6 +185,7 @@ def prepare_run_dir(run_dir: Path, scenario: dict[str, Any]) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+    access.create(run_dir)
     return run_dir
 
 
@@ -326,7 +327,7 @@ class Network:
                 return self._stopped(say)
             return self._fail("hub", "did not open its Zenoh router", say)
         try:
-            watcher = _Watcher(self.router, self.prefix)
+            watcher = _Watcher(self.router, self.prefix, access.credential(self.run_dir, access.TOOLS))
         except zenoh.ZError as err:
             return self._fail("hub", f"cannot be reached at {self.router} ({err})", say)
         with watcher:
@@ -457,11 +458,11 @@ class Network:
 class _Watcher:
     """The launcher's own Zenoh client, watching the run's liveliness tokens."""
 
-    def __init__(self, router: str, prefix: str) -> None:
+    def __init__(self, router: str, prefix: str, credential: tuple[str, str]) -> None:
         self.alive: set[str] = set()
         self.changed = threading.Event()
         # a client session retries for connect/timeout_ms if the hub is not listening yet
-        self.session = zenoh.open(zenoh_config.client_config(router))
+        self.session = zenoh.open(zenoh_config.client_config(router, credential))
         self.session.liveliness().declare_subscriber(keys.alive(prefix, "*"), self._on_token, history=True)
 
     def __enter__(self) -> "_Watcher":

@@ -21,7 +21,7 @@ from typing import Callable
 
 import zenoh
 
-from network import keys, zenoh_config
+from network import access, keys, zenoh_config
 from network.host import ParticipantHost
 from network.participant import Participant
 from network.process import base_arguments, open_session, read_scenario, setup_logging, stop_event
@@ -46,7 +46,8 @@ def main(role: str, description: str, factory: Callable[..., Participant],
     status_key = keys.status(prefix, role)
     token = None
 
-    session = open_session(role, args.run_dir, zenoh_config.client_config(args.router))
+    session = open_session(role, args.run_dir,
+                           zenoh_config.client_config(args.router, access.credential(args.run_dir, role)))
     try:
         session.declare_subscriber(keys.grant(prefix, role), lambda s: grants.put(s.payload.to_bytes()))
         done_pub = session.declare_publisher(keys.done(prefix, role), express=True,

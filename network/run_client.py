@@ -12,7 +12,7 @@ from typing import Any
 
 import zenoh
 
-from network import zenoh_config
+from network import access, zenoh_config
 from network.errors import UserError
 from network.runs import RunInfo
 
@@ -21,7 +21,7 @@ QUERY_TIMEOUT_S = 5.0
 
 def connect(info: RunInfo) -> zenoh.Session:
     try:
-        return zenoh.open(zenoh_config.client_config(info.router))
+        return zenoh.open(zenoh_config.client_config(info.router, access.credential(info.run_dir, access.TOOLS)))
     except zenoh.ZError as err:
         raise UserError(f"run {info.run_id}: cannot reach its hub at {info.router} ({err}); "
                         "is the run still up?") from None

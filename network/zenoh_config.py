@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 from typing import Any
 
 import zenoh
@@ -36,14 +37,25 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
-def router_config(endpoint: str) -> zenoh.Config:
-    """The hub: a router (no zenohd needed) on one loopback endpoint."""
-    return _config("router", listen=[check_endpoint(endpoint)], connect=[])
+def router_config(endpoint: str, users_file: Path | None = None, acl: dict | None = None) -> zenoh.Config:
+    """The hub: a router (no zenohd needed) on one loopback endpoint; with ``users_file``
+    it admits only those users, with ``acl`` they may do only what it allows
+    (network/access.py)."""
+    config = _config("router", listen=[check_endpoint(endpoint)], connect=[])
+    if users_file is not None:
+        config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(users_file)))
+    if acl is not None:
+        config.insert_json5("access_control", json.dumps(acl))
+    return config
 
 
-def client_config(endpoint: str) -> zenoh.Config:
-    """Every other session: a client of the hub, listening nowhere."""
+def client_config(endpoint: str, credential: tuple[str, str] | None = None) -> zenoh.Config:
+    """Every other session: a client of the hub, listening nowhere, authenticated with
+    the run's ``(user, password)`` for its role."""
     config = _config("client", listen=[], connect=[check_endpoint(endpoint)])
+    if credential is not None:
+        config.insert_json5("transport/auth/usrpwd/user", json.dumps(credential[0]))
+        config.insert_json5("transport/auth/usrpwd/password", json.dumps(credential[1]))
     # a node may start a few ms before the router accepts; retry instead of failing at once
     config.insert_json5("connect/timeout_ms", "5000")
     return config

@@ -310,3 +310,41 @@ def test_a_kill_9_loses_at_most_the_last_100_ms_of_a_file(tmp_path, role):
         run.close()
     # telemetry rows come every 50 ms, so its last one may be up to 150 ms before the kill
     assert last >= t_before - (0.15 if role == "netpc" else 0.1), (role, last, t_before)
+
+
+def test_only_the_runs_own_credentials_get_in_and_each_may_do_only_its_part(live):
+    """Zenoh's user/password authentication and access control, made for each run: a
+    session without the run's credentials does not connect; one with the tools'
+    credential can ask but can neither hear the time protocol nor forge it; the run goes on."""
+    import msgpack
+    import zenoh
+
+    from network import access, zenoh_config
+    info, prefix = live.info(), live.info()["key_prefix"]
+    folder = live.run_dir / "credentials"
+    assert oct(folder.stat().st_mode & 0o777) == "0o700"
+    assert {oct(p.stat().st_mode & 0o777) for p in folder.iterdir()} == {"0o600"}
+    with pytest.raises(zenoh.ZError):                         # no credentials: no session at all
+        zenoh.open(zenoh_config.client_config(info["router"]))
+    with pytest.raises(zenoh.ZError):                         # a wrong password neither
+        zenoh.open(zenoh_config.client_config(info["router"], ("psoc", "not-the-password")))
+    before = live.status()
+    heard = []
+    tools = zenoh_config.client_config(info["router"], access.credential(live.run_dir, "tools"))
+    with zenoh.open(tools) as ear, zenoh.open(tools) as s:      # two sessions: a session hears its own puts
+        ear.declare_subscriber(f"{prefix}/*/grant", lambda sample: heard.append(sample))
+        ear.declare_subscriber(f"{prefix}/*/done", lambda sample: heard.append(sample))
+        t = before["t_virtual_s"]
+        forged_stop = msgpack.packb([10 ** 6, 0, 0, [], True])
+        forged_bridge = msgpack.packb([0, "psoc", [[0, "sig", ["bridge", [0, 1.0, 1, False]]]], None, 0, 0, None])
+        for _ in range(20):
+            s.put(f"{prefix}/plant/grant", forged_stop)        # the hub alone grants
+            s.put(f"{prefix}/psoc/done", forged_bridge)        # only the PSoC drives the bridges
+            s.put(f"{prefix}/evil/done", b"\xc1")
+        assert s.get(f"{prefix}/hub/status", timeout=10)       # asking is what tools may do
+        after = live.wait_virtual(1.0)
+    assert heard == []                                        # grants and dones are not for tools
+    status = live.status()
+    assert status["nodes"]["hub"]["malformed_dones"] == before["nodes"]["hub"]["malformed_dones"]
+    assert status["ground_truth"] == pytest.approx(before["ground_truth"], abs=1e-6)   # idle: not spun up
+    assert after > t and all(pid_alive(pid) for pid in info["pids"].values())

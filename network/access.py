@@ -1,0 +1,101 @@
+"""Who may talk on a run's keys: Zenoh's own user/password authentication and access
+control, with credentials made for each run.
+
+``create(run_dir)`` writes one credential per role and one for tools (the CLI, the
+launcher) into ``<run>/credentials/`` (files mode 0600, the directory 0700), and the
+router's user/password dictionary. The hub's router admits only those users, and its
+access-control list (``acl``) lets each one put and declare only its own keys: the
+hub alone grants (its own session is the router, so it needs no rule); a node
+answers only on its own ``done`` and ``status`` keys and holds only its own
+liveliness token; tools may only ask (status, the NetPC's input, CAN faults) and
+watch liveliness. Everything else is denied. A process without the run's
+credentials cannot even connect. Rules: https://zenoh.io/docs/manual/access-control
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from pathlib import Path
+
+from network.errors import UserError
+
+NODE_ROLES = ("plant", "psoc", "mbed", "netpc")
+TOOLS = "tools"
+CREDENTIALS_DIR = "credentials"
+DICTIONARY_FILE = "router_users.txt"
+
+
+def create(run_dir: Path) -> None:
+    """New credentials for a run: one per role and one for tools, never reused."""
+    folder = run_dir / CREDENTIALS_DIR
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    os.chmod(folder, 0o700)
+    users = {name: secrets.token_urlsafe(24) for name in (*NODE_ROLES, TOOLS)}
+    for name, password in users.items():
+        _write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password}) + "\n")
+    _write_private(folder / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in users.items()))
+
+
+def credential(run_dir: Path, name: str) -> tuple[str, str]:
+    path = Path(run_dir) / CREDENTIALS_DIR / f"{name}.json"
+    try:
+        data = json.loads(path.read_text())
+        return data["user"], data["password"]
+    except FileNotFoundError:
+        raise UserError(f"{path} missing: this run has no credentials for {name!r} "
+                        "(runs are made by 'axebot up' or 'axebot prepare')") from None
+    except (ValueError, KeyError, TypeError):
+        raise UserError(f"{path}: not a credential file") from None
+
+
+def dictionary_file(run_dir: Path) -> Path:
+    path = Path(run_dir) / CREDENTIALS_DIR / DICTIONARY_FILE
+    if not path.exists():
+        raise UserError(f"{path} missing: the hub admits only the run's own users "
+                        "(runs are made by 'axebot up' or 'axebot prepare')")
+    return path
+
+
+def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) -> dict:
+    return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
+
+
+def acl(prefix: str) -> dict:
+    """The router's access-control list for the run under ``prefix``."""
+    rules, policies = [], []
+    for role in NODE_ROLES:
+        mine = [
+            _rule(f"{role}-answers", "ingress", ["put"], [f"{prefix}/{role}/done"]),
+            _rule(f"{role}-declares", "ingress", ["declare_subscriber"], [f"{prefix}/{role}/grant"]),
+            _rule(f"{role}-serves", "ingress", ["declare_queryable", "reply"], [f"{prefix}/{role}/status"]),
+            _rule(f"{role}-alive", "ingress", ["liveliness_token"], [f"{prefix}/alive/{role}"]),
+            _rule(f"{role}-watches-hub", "ingress", ["declare_liveliness_subscriber"], [f"{prefix}/alive/hub"]),
+            _rule(f"{role}-granted", "egress", ["put"], [f"{prefix}/{role}/grant"]),
+            # a declared publisher sends only while it knows of a subscriber (write-side filtering)
+            _rule(f"{role}-heard", "egress", ["declare_subscriber"], [f"{prefix}/*/done"]),
+            _rule(f"{role}-asked", "egress", ["query"], [f"{prefix}/{role}/status"]),
+            _rule(f"{role}-sees-hub", "egress", ["liveliness_token"], [f"{prefix}/alive/hub"]),
+        ]
+        rules += mine
+        policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in mine], "subjects": [role]})
+    asks = [f"{prefix}/*/status", f"{prefix}/netpc/input", f"{prefix}/hub/can/fault"]
+    tools = [
+        _rule("tools-ask", "ingress", ["query"], asks),
+        _rule("tools-hear", "egress", ["reply", "declare_queryable"], asks),
+        _rule("tools-watch", "ingress", ["declare_liveliness_subscriber", "liveliness_query"], [f"{prefix}/alive/*"]),
+        _rule("tools-see", "egress", ["liveliness_token"], [f"{prefix}/alive/*"]),
+    ]
+    rules += tools
+    policies.append({"id": "tools-policy", "rules": [r["id"] for r in tools], "subjects": [TOOLS]})
+    subjects = [{"id": name, "usernames": [name]} for name in (*NODE_ROLES, TOOLS)]
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
+
+
+def _write_private(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(path, 0o600)
