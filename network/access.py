@@ -75,7 +75,8 @@ def acl(prefix: str) -> dict:
             _rule(f"{role}-granted", "egress", ["put"], [f"{prefix}/{role}/grant"]),
             # a declared publisher sends only while it knows of a subscriber (write-side filtering)
             _rule(f"{role}-heard", "egress", ["declare_subscriber"], [f"{prefix}/*/done"]),
-            _rule(f"{role}-asked", "egress", ["query"], [f"{prefix}/{role}/status"]),
+            # `axebot status` asks every role at once (`*/status`): the query reaches each node
+            _rule(f"{role}-asked", "egress", ["query"], [f"{prefix}/*/status"]),
             _rule(f"{role}-sees-hub", "egress", ["liveliness_token"], [f"{prefix}/alive/hub"]),
         ]
         rules += mine

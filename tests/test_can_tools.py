@@ -252,12 +252,11 @@ def test_fault_payload_and_zenoh_query_round_trip(tmp_path):
         fault_request_payload(argparse.Namespace(kind="bit_error_rate", params=["rate=2"]))
     with pytest.raises(UserError):
         fault_request_payload(argparse.Namespace(kind="unplug", params=["psoc"]))
-    # a stand-in hub: router session on loopback answering <prefix>/hub/can/fault
+    # a stand-in hub: a router with the run's own users and access rules, answering
+    # <prefix>/hub/can/fault
+    from network import access
+    from network.zenoh_config import router_config
     port = _closed_port()
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"router"')
-    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
     med = CanMedium()
     med.attach("psoc")
     received = []
@@ -273,6 +272,8 @@ def test_fault_payload_and_zenoh_query_round_trip(tmp_path):
     data = json.loads((run_dir / "run.json").read_text())
     data["router"] = f"tcp/127.0.0.1:{port}"
     (run_dir / "run.json").write_text(json.dumps(data))
+    access.create(run_dir)
+    conf = router_config(data["router"], access.dictionary_file(run_dir), access.acl("axebot/zrun"))
     with zenoh.open(conf) as hub:
         hub.declare_queryable("axebot/zrun/hub/can/fault", answer)
         out = subprocess.run([PY, "-m", "network.cli", "can", "fault", "unplug", "node=psoc", "--run-dir",
