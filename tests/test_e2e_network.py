@@ -346,5 +346,6 @@ def test_only_the_runs_own_credentials_get_in_and_each_may_do_only_its_part(live
     assert heard == []                                        # grants and dones are not for tools
     status = live.status()
     assert status["nodes"]["hub"]["malformed_dones"] == before["nodes"]["hub"]["malformed_dones"]
-    assert status["ground_truth"] == pytest.approx(before["ground_truth"], abs=1e-6)   # idle: not spun up
+    # not spun up (a full-duty bridge moves it centimetres; the goal of an earlier test still settles by µm)
+    assert status["ground_truth"] == pytest.approx(before["ground_truth"], abs=1e-3)
     assert after > t and all(pid_alive(pid) for pid in info["pids"].values())
