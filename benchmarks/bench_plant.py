@@ -6,7 +6,7 @@ Three loads, each from rest with the default scenario (scenarios/base/plant.toml
 
 * free      one advance_to() over the whole run (the integration loop alone);
 * windows   advance_to() every 1 ms window with new duties each 10 ms (how the
-            plant process is driven by the hub's fixed quantum);
+            plant process was driven by the first version's fixed 1 ms windows);
 * sensors   as windows, plus what the plant participant does: a sensor frame after
             every window (encoder counts, accelerometer volts, CMPS03 registers, the
             eight latched GP2D02 bytes), one GP2D02 latch every 74 ms and

@@ -211,7 +211,7 @@ class Conductor:
 
     def _virtual_ns(self) -> int:
         earliest = self._earliest_activity(self.media.can.next_delivery_bound_ns())
-        return min(self.horizon_ns, *(max(self.clocks[p].reached_ns, earliest[p]) for p in self.active))
+        return min([self.horizon_ns, *(max(self.clocks[p].reached_ns, earliest[p]) for p in self.active)])
 
     # ------------------------------------------------------------------ rounds
     def step(self) -> bool:
