@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -349,3 +350,57 @@ def test_only_the_runs_own_credentials_get_in_and_each_may_do_only_its_part(live
     # not spun up (a full-duty bridge moves it centimetres; the goal of an earlier test still settles by µm)
     assert status["ground_truth"] == pytest.approx(before["ground_truth"], abs=1e-3)
     assert after > t and all(pid_alive(pid) for pid in info["pids"].values())
+
+
+def test_two_cpu_bound_processes_beside_a_run_change_no_byte(tmp_path):
+    """Determinism under load: the same scenario and seed give the same files whether the
+    machine is otherwise idle or two CPU-bound processes compete for its cores."""
+    _run_point(tmp_path / "quiet", duration="3")
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        _run_point(tmp_path / "loaded", duration="3")
+    finally:
+        for proc in burners:
+            proc.kill()
+            proc.wait()
+    for name in RUN_FILES:
+        assert (tmp_path / "quiet" / name).read_bytes() == (tmp_path / "loaded" / name).read_bytes(), name
+
+
+def test_malformed_messages_on_every_key_a_credential_allows_are_dropped_and_the_run_goes_on(live):
+    """Hostile bytes from inside the run: a session with the PSoC's credential puts garbage
+    on the PSoC's own done key, and one with the tools' credential sends garbage queries
+    to the NetPC's input, the CAN fault key and every status key. Each is counted or
+    answered with an error; no process dies and virtual time goes on."""
+    import msgpack
+    import zenoh
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from network import access, zenoh_config
+    info = live.info()
+    prefix, router = info["key_prefix"], info["router"]
+    garbage = st.one_of(st.binary(max_size=300),
+                        st.recursive(st.none() | st.booleans() | st.integers(-2 ** 63, 2 ** 64 - 1) | st.text(max_size=20)
+                                     | st.binary(max_size=20),
+                                     lambda inner: st.lists(inner, max_size=8)
+                                     | st.dictionaries(st.text(max_size=8), inner, max_size=6),
+                                     max_leaves=20).map(msgpack.packb))
+    before = live.status()
+    answers = []
+    with zenoh.open(zenoh_config.client_config(router, access.credential(live.run_dir, "psoc"))) as node, \
+            zenoh.open(zenoh_config.client_config(router, access.credential(live.run_dir, "tools"))) as tool:
+
+        @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+        @given(payload=garbage, key=st.sampled_from(["netpc/input", "hub/can/fault", "*/status"]))
+        def hostile(payload, key):
+            node.put(f"{prefix}/psoc/done", payload)
+            for reply in tool.get(f"{prefix}/{key}", payload=payload, timeout=10):
+                answers.append(json.loads(reply.ok.payload.to_bytes()) if reply.ok is not None else None)
+        hostile()
+    live.wait_virtual(0.5)
+    after = live.status()
+    assert after["nodes"]["hub"]["malformed_dones"] > before["nodes"]["hub"]["malformed_dones"]
+    assert answers and all(isinstance(a, dict) for a in answers)
+    assert any(a.get("ok") is False for a in answers)          # refused, with a reason
+    assert all(pid_alive(pid) for pid in info["pids"].values())
