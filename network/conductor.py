@@ -45,6 +45,7 @@ PACED_AHEAD_NS = 20_000_000       # a paced run grants at most this far past the
 LAG_BUCKET_NS = 20_000            # resolution of the paced-lag percentiles
 LAG_BUCKETS = 5_000               # 0..100 ms; larger lags count in the last bucket (and in max)
 FALLING_BEHIND_NS = 100_000_000   # a paced run this far behind the wall clock says so, once
+PAUSE_S = 0.0002                  # a paced conductor's nap when the wall clock holds it back
 
 
 def run_settings(scenario: dict) -> dict:
@@ -118,10 +119,9 @@ class Pacer:
                       f"the wall clock at t={horizon_ns / 1e9:.3f} s (real-time factor "
                       f"{self.real_time_factor(horizon_ns):.2f}); the run goes on, slower")
 
-    def wait_for(self, t_ns: int) -> None:
-        """Sleep until the wall clock lets a window reach past ``t_ns`` (at most 50 ms)."""
-        ahead_s = (t_ns - PACED_AHEAD_NS - self.wall_virtual_ns()) / 1e9 / self.speed
-        time.sleep(min(max(ahead_s, 0.0002), 0.05))
+    def pause(self) -> None:
+        """Nothing can be granted before the wall clock moves on: let it, briefly."""
+        time.sleep(PAUSE_S)
 
     def lag_percentiles(self) -> dict[str, float]:
         total = sum(self._lags)
@@ -266,10 +266,10 @@ class Conductor:
             for other in self.active:
                 if self.clocks[other].sample_ns == done.reached_ns and WIRING.get(other) == PASSIVE:
                     self.clocks[other].sample_ns = None
-        replies = [env for env in done.outbox if env.kind == REPLY]
-        for env in replies:
-            self.on_reply(role, env)
-        self.media.route(role, [env for env in done.outbox if env.kind != REPLY] if replies else done.outbox)
+        for env in done.outbox:
+            if env.kind == REPLY:
+                self.on_reply(role, env)
+        self.media.route(role, [env for env in done.outbox if env.kind != REPLY])
 
     # ---------------------------------------------------------------- planning
     def _plan(self, limit_ns: int) -> dict[str, Grant]:
@@ -309,8 +309,8 @@ class Conductor:
 
     def _final_plant_grant(self, grants: dict[str, Grant]) -> None:
         end = self.config.end_ns
-        if self.clocks[PASSIVE].reached_ns < end and PASSIVE in self.roles:
-            grants[PASSIVE] = self._grant(PASSIVE, end, inclusive=False)
+        if PASSIVE in self.clocks and self.clocks[PASSIVE].reached_ns < end:
+            grants[PASSIVE] = self._grant(PASSIVE, end)
 
     def _grant(self, role: str, t_end_ns: int, inclusive: bool = False) -> Grant:
         """``inclusive``: the plant's window also takes the pin changes at its end instant,
@@ -383,7 +383,7 @@ class Conductor:
                 self.config.end_ns = self.commit_ns()
                 continue
             if not self.step():
-                self.pacer.wait_for(self.pacer.limit_ns())
+                self.pacer.pause()
         return reason
 
     def stop_participants(self) -> None:

@@ -9,6 +9,7 @@ ends or it is told to stop.
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import sys
 import threading
@@ -42,7 +43,7 @@ class ZenohTransport:
     that role was sent counts."""
 
     def __init__(self, session: zenoh.Session, prefix: str, roles: tuple[str, ...],
-                 log: Any = None) -> None:
+                 log: logging.Logger) -> None:
         self.roles = roles
         self._log = log
         self.malformed = 0
@@ -96,8 +97,7 @@ class ZenohTransport:
                 done = decode_done(payload)
             except ProtocolError as err:
                 self.malformed += 1
-                if self._log is not None:
-                    self._log.warning("dropped a message on %s: %s", key, err)
+                self._log.warning("dropped a message on %s: %s", key, err)
                 continue
             if done.seq == seq and done.role in grants and key.endswith(f"/{done.role}/done"):
                 dones[done.role] = done
@@ -229,7 +229,7 @@ class Hub:
         reason = self.conductor.run(should_stop=self.stopping.is_set)
         stats = {**self.status(), "ended_by": reason}
         # written before the nodes are told to stop: a node that exits now ends a run the hub recorded
-        write_atomic(self.run_dir / "hub_stats.json", json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        runs.write_atomic(self.run_dir / "hub_stats.json", json.dumps(stats, indent=2, sort_keys=True) + "\n")
         # the nodes close their files at the same instant, whatever ended the run
         self.conductor.stop_participants()
         self.conductor.profile.write(self.run_dir / "profile" / "hub.json")
@@ -245,20 +245,13 @@ class Hub:
         self._resources.close()
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Replace ``path`` whole: a reader never sees half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def write_failure(run_dir: Path, role: str, reason: str, t_ns: int | None, run_goes_on: bool,
                   lost: list | None = None) -> None:
     record = {"role": role, "reason": reason, "t_virtual_s": None if t_ns is None else t_ns / 1e9,
               "run_goes_on": run_goes_on}
     if lost:
         record["lost"] = lost
-    write_atomic(run_dir / "failure.json", json.dumps(record) + "\n")
+    runs.write_atomic(run_dir / "failure.json", json.dumps(record) + "\n")
 
 
 def parse_speed(text: str) -> float | None:

@@ -25,6 +25,7 @@ import zenoh
 
 from network import access, keys, runs, scenario as scenarios, zenoh_config
 from network.errors import ConfigError, UserError
+from network.conductor import run_settings
 from network.hub import parse_speed
 
 ROLE_MODULES = {
@@ -388,7 +389,7 @@ class Network:
         """A node that exits is a hardware fault the hub handles (the run goes on without
         it), unless the scenario says ``[run] on_node_loss = "stop"``; the run has ended
         normally when the hub has recorded its end (hub_stats.json) and exits 0."""
-        stop_on_loss = self.scenario.get("run", {}).get("on_node_loss", "continue") == "stop"
+        stop_on_loss = run_settings(self.scenario)["on_node_loss"] == "stop"
         while True:
             if self._signal is not None:
                 return self._stopped(say)

@@ -76,11 +76,15 @@ def read_run(run_dir: str | Path) -> RunInfo:
     return RunInfo(Path(run_dir), data)
 
 
+def write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` whole, so a reader never sees half a file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def write_run(run_dir: Path, data: dict[str, Any]) -> None:
-    """Atomic replace, so a reader never sees half a file."""
-    tmp = run_dir / (RUN_FILE + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    tmp.replace(run_dir / RUN_FILE)
+    write_atomic(run_dir / RUN_FILE, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def update_run(run_dir: Path, **changes: Any) -> dict[str, Any]:

@@ -44,6 +44,16 @@ def port_free(port: int) -> bool:
     return True
 
 
+def wait_for(predicate, timeout: float, step: float = 0.05) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout`` s of wall time pass (a bound, not a wait)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
+
 class LiveRun:
     """``axebot up`` in the background; always stopped (by pid) when the test ends."""
 
@@ -77,14 +87,14 @@ class LiveRun:
     def wait_virtual(self, seconds: float, timeout: float = 180) -> float:
         """Wait until the run's virtual time (from ``axebot status``) has moved on by
         ``seconds``: the network's own clock, whatever the load on this machine."""
-        start = self.status()["t_virtual_s"]
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            now = self.status()["t_virtual_s"]
-            if now >= start + seconds:
-                return now
-            time.sleep(0.1)
-        raise AssertionError(f"virtual time stuck near {start} s for {timeout} s of wall time")
+        return self.wait_until_virtual(self.status()["t_virtual_s"] + seconds, timeout)
+
+    def wait_until_virtual(self, t_s: float, timeout: float = 180) -> float:
+        """Wait until the run's virtual time has reached ``t_s``; returns the time seen."""
+        seen = []
+        if not wait_for(lambda: seen.append(self.status()["t_virtual_s"]) or seen[-1] >= t_s, timeout, 0.1):
+            raise AssertionError(f"virtual time stuck at {seen[-1]} s (< {t_s} s) for {timeout} s of wall time")
+        return seen[-1]
 
     def interrupt(self, timeout: float = 10) -> tuple[int, str, str]:
         self.proc.send_signal(signal.SIGINT)

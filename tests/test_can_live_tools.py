@@ -29,7 +29,7 @@ import pytest
 
 from network.can.codec import FrameError, decode
 from network.can.socketcand import RAWMODE_SETTLE_S, SocketcandServer
-from tests.netutil import BIN, LiveRun, axebot, pid_alive, port_free
+from tests.netutil import BIN, LiveRun, axebot, pid_alive, port_free, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -66,15 +66,6 @@ def reap(proc: subprocess.Popen, timeout: float = 5) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-
-
-def wait_for(predicate, timeout: float, step: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return predicate()
 
 
 def run_pids_gone_and_ports_free(info: dict) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from nodes.rtos.trace import read_trace
-from tests.netutil import LiveRun, axebot, running, pid_alive, port_free
+from tests.netutil import LiveRun, axebot, pid_alive, port_free, running, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -135,15 +135,11 @@ def test_a_dead_mbed_is_a_hardware_fault_the_watchdog_brakes_and_the_run_goes_on
     run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "0.5", "--duration", "6")
     try:
         info = run.wait_running()
-        deadline = time.monotonic() + 120
-        while run.status()["t_virtual_s"] < 0.6 and time.monotonic() < deadline:
-            time.sleep(0.05)                      # until the robot is on its way to the goal
+        run.wait_until_virtual(0.6)               # the robot is on its way to the goal
         os.kill(info["pids"]["mbed"], signal.SIGKILL)
         killed_wall = time.monotonic()
         failure = tmp_path / "run" / "failure.json"
-        while not failure.exists() and time.monotonic() < killed_wall + 20:
-            time.sleep(0.05)
-        assert failure.exists() and time.monotonic() - killed_wall < 5
+        assert wait_for(failure.exists, 20) and time.monotonic() - killed_wall < 5
         record = json.loads(failure.read_text())
         assert record["role"] == "mbed" and record["run_goes_on"] is True
         t_death = record["t_virtual_s"]
@@ -299,13 +295,9 @@ def test_a_kill_9_loses_at_most_the_last_100_ms_of_a_file(tmp_path, role):
     run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "1", "--duration", "30")
     try:
         info = run.wait_running()
-        deadline = time.monotonic() + 120
-        while (t_before := run.status()["t_virtual_s"]) < 1.5 and time.monotonic() < deadline:
-            time.sleep(0.05)
+        t_before = run.wait_until_virtual(1.5)
         os.kill(info["pids"][role], signal.SIGKILL)
-        deadline = time.monotonic() + 20
-        while pid_alive(info["pids"][role]) and time.monotonic() < deadline:
-            time.sleep(0.02)                          # gone: its file no longer changes
+        assert wait_for(lambda: not pid_alive(info["pids"][role]), 20)   # gone: its file no longer changes
         last = _last_record_s(tmp_path / "run" / CRASH_FILES[role])
     finally:
         run.close()

@@ -127,7 +127,7 @@ class ChoppingPacer(Pacer):
         self._limit_ns = max(self._limit_ns, self.conductor.horizon_ns) + self._rng.randrange(1, 3 * MS)
         return self._limit_ns
 
-    def wait_for(self, t_ns: int) -> None:
+    def pause(self) -> None:
         pass
 
 

@@ -119,11 +119,11 @@ class PsocNode(Participant):
         return arrive
 
     def status(self) -> dict[str, Any]:
-        inputs_read = self.inputs
         return {"t_virtual_s": self.kernel.now_ns / 1e9, **self.firmware.status(),
                 "can_rx_overruns": self.can_controller.rx_overruns,
                 "gp2d02_violations": dict(self.gp2d02.violations), "uart_pty": self.uart_port.pty_path,
-                "ignored_messages": self.ignored_messages, "input_reads": inputs_read.reads, "sample_age_max_ns": inputs_read.max_age_ns,
+                "ignored_messages": self.ignored_messages,
+                "input_reads": self.inputs.reads, "sample_age_max_ns": self.inputs.max_age_ns,
                 "uart_bytes_dropped": self.uart_port.dropped}
 
     def close(self) -> None:
