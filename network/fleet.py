@@ -1,0 +1,130 @@
+"""A fleet: N AxeBots in one arena, each with its own PSoC, mbed and NetPC.
+
+The scenario's ``[fleet]`` table (absent: one robot)::
+
+    [fleet]
+    robots = 2                                     # N, 1..MAX_ROBOTS
+    start = [[-1.5, 0.5, 0.0], [1.5, 0.5, 3.1416]] # world pose (x m, y m, θ rad) of each at t = 0
+    [fleet.avoidance]                              # the NetPC's avoidance (nodes/netpc/avoidance.py)
+
+Robot 1 keeps the one-robot names (roles ``psoc``, ``mbed``, ``netpc``; files at the top of
+the run directory), so a one-robot run is exactly what it always was. Robot K >= 2 has
+roles ``psocK``, ``mbedK``, ``netpcK`` and its files in ``<run>/robotK/``. The plant is one
+process for the whole world. A ``[[mission]]`` step names its robot with ``robot = K``
+(default 1).
+
+:func:`robot_scenario` is the scenario as robot K's own nodes see it: its own mission
+steps, and ``robot = {index, count, start}``, so the nodes need know nothing else of the fleet.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+from network.errors import ConfigError
+from network.scenario import check_keys, require_number
+
+MAX_ROBOTS = 8
+FLEET_KEYS = ("robots", "start", "avoidance")
+ROBOT_NODES = ("psoc", "mbed", "netpc")     # one of each per robot; the plant is shared
+PLANT = "plant"
+ROW_SPACING_M = 0.5                         # default start poses: a row along x, centred on the origin
+
+
+def robot_count(scenario: dict[str, Any]) -> int:
+    table = _table(scenario)
+    return int(require_number(table.get("robots", 1), "fleet.robots", integer=True, minimum=1, maximum=MAX_ROBOTS))
+
+
+def start_poses(scenario: dict[str, Any]) -> list[tuple[float, float, float]]:
+    """Each robot's world pose at t = 0: ``[fleet] start``, or a row 0.5 m apart (one robot: the origin)."""
+    n = robot_count(scenario)
+    given = _table(scenario).get("start")
+    if given is None:
+        return [(ROW_SPACING_M * (k - (n - 1) / 2), 0.0, 0.0) for k in range(n)]
+    if not isinstance(given, list) or len(given) != n:
+        raise ConfigError(f"fleet.start: expected {n} poses [x_m, y_m, theta_rad], one per robot")
+    poses = []
+    for k, pose in enumerate(given, 1):
+        if not isinstance(pose, list) or len(pose) != 3:
+            raise ConfigError(f"fleet.start[{k - 1}]: expected [x_m, y_m, theta_rad]")
+        poses.append(tuple(float(require_number(v, f"fleet.start[{k - 1}][{i}]")) for i, v in enumerate(pose)))
+    return poses
+
+
+def check(scenario: dict[str, Any]) -> None:
+    """The [fleet] table and every mission step's robot, or a ConfigError naming the key."""
+    table = _table(scenario)
+    check_keys(table, FLEET_KEYS, "fleet")
+    n = robot_count(scenario)
+    start_poses(scenario)
+    if "avoidance" in table and not isinstance(table["avoidance"], dict):
+        raise ConfigError("fleet.avoidance: expected a table")
+    mission = scenario.get("mission", [])
+    for i, step in enumerate(mission if isinstance(mission, list) else []):
+        if isinstance(step, dict) and "robot" in step:
+            require_number(step["robot"], f"mission[{i}].robot", integer=True, minimum=1, maximum=n)
+
+
+def with_robots(scenario: dict[str, Any], n: int) -> dict[str, Any]:
+    """``axebot up --robots N``: the scenario with a fleet of N (start poses then default
+    unless the scenario gives N of them)."""
+    out = copy.deepcopy(scenario)
+    table = out.setdefault("fleet", {})
+    if not isinstance(table, dict):
+        raise ConfigError("fleet: expected a table")
+    if table.get("robots", 1) != n and isinstance(table.get("start"), list) and len(table["start"]) != n:
+        del table["start"]
+    table["robots"] = n
+    return out
+
+
+def role(name: str, robot: int) -> str:
+    """Robot ``robot``'s ``name`` node: ``psoc`` for robot 1, ``psoc2`` for robot 2."""
+    return name if robot == 1 else f"{name}{robot}"
+
+
+def split(role_: str) -> tuple[str, int]:
+    """``("psoc", 2)`` of ``psoc2``; the plant and the hub are robot 0 (the world's)."""
+    for name in ROBOT_NODES:
+        if role_ == name:
+            return name, 1
+        if role_.startswith(name) and role_[len(name):].isdigit():
+            return name, int(role_[len(name):])
+    return role_, 0
+
+
+def nodes(n: int) -> tuple[str, ...]:
+    """Every participant of a fleet of ``n``, in the conductor's fixed order: the plant,
+    then each robot's PSoC, mbed and NetPC (``n = 1``: ``network.roles.NODES``)."""
+    return (PLANT, *(role(name, k) for k in range(1, n + 1) for name in ROBOT_NODES))
+
+
+def robot_dir(run_dir: Path, robot: int) -> Path:
+    """Where robot ``robot``'s nodes write their files."""
+    return Path(run_dir) if robot == 1 else Path(run_dir) / f"robot{robot}"
+
+
+def robot_scenario(scenario: dict[str, Any], robot: int) -> dict[str, Any]:
+    """The scenario as robot ``robot``'s PSoC, mbed and NetPC see it (see the module doc)."""
+    out = copy.deepcopy(scenario)
+    mission = out.get("mission", [])
+    if isinstance(mission, list):
+        mine = []
+        for step in mission:
+            if isinstance(step, dict) and step.get("robot", 1) == robot:
+                mine.append({k: v for k, v in step.items() if k != "robot"})
+            elif not isinstance(step, dict):
+                mine.append(step)            # the mission parser names what is wrong with it
+        out["mission"] = mine
+    out["robot"] = {"index": robot, "count": robot_count(scenario), "start": list(start_poses(scenario)[robot - 1])}
+    return out
+
+
+def _table(scenario: dict[str, Any]) -> dict[str, Any]:
+    table = scenario.get("fleet", {})
+    if not isinstance(table, dict):
+        raise ConfigError("fleet: expected a table")
+    return table
