@@ -11,10 +11,12 @@ import json
 from pathlib import Path
 from typing import Any, Callable
 
+from network import fleet
 from network.can.recorder import BusRecorder
 from network.conductor import Conductor, ConductorConfig, Pacer, run_settings
 from network.host import InlineTransport
 from network.media import Media
+from network.participant import run_file
 from network.errors import ConfigError
 from network.rounding import rounded
 from network.scenario import check_keys, section
@@ -24,13 +26,18 @@ from nodes.psoc.node import PsocNode
 from plant.participant import PlantNode
 
 
+ROBOT_NODE_TYPES = {"psoc": PsocNode, "mbed": MbedGateway, "netpc": NetpcAgent}
+
+
 def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
-    return [PlantNode(scenario, run_dir), PsocNode(scenario, run_dir),
-            MbedGateway(scenario, run_dir), NetpcAgent(scenario, run_dir)]
+    """The plant, then each robot's PSoC, mbed and NetPC: the conductor's order."""
+    robots = range(1, fleet.robot_count(scenario) + 1)
+    return [PlantNode(scenario, run_dir), *(fleet.build_node(ROBOT_NODE_TYPES[name], name, scenario, run_dir, k)
+                                            for k in robots for name in fleet.ROBOT_NODES)]
 
 
 SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report",
-                     "replay_of")
+                     "replay_of", "fleet")
 
 
 def check_scenario(scenario: dict[str, Any]) -> None:
@@ -41,6 +48,7 @@ def check_scenario(scenario: dict[str, Any]) -> None:
                           "'axebot schedule FILE', not 'axebot up'")
     check_keys(scenario, SCENARIO_SECTIONS, "scenario")
     check_keys(section(scenario, "report"), ("transient_s",), "report")
+    fleet.check(scenario)
     with tempfile.TemporaryDirectory() as tmp:
         Media(scenario, run_settings(scenario)["seed"])
         for participant in build_participants(scenario, Path(tmp)):
@@ -62,8 +70,10 @@ class InlineRun:
         (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
         self.run_dir = run_dir
         settings = run_settings(scenario)
-        self.recorder = BusRecorder(run_dir / "can.log", epoch_s=settings["epoch_s"])
-        self.media = Media(scenario, settings["seed"], on_can_frame=lambda msg, sender: self.recorder.record(msg))
+        self.recorders = [BusRecorder(run_file(fleet.robot_dir(run_dir, k), "can.log"), epoch_s=settings["epoch_s"])
+                          for k in range(1, fleet.robot_count(scenario) + 1)]
+        self.media = Media(scenario, settings["seed"],
+                           on_can_frame=lambda msg, sender, robot: self.recorders[robot - 1].record(msg))
         built = build_participants(scenario, run_dir)
         self.participants = {p.role: p for p in built}
         self.transport = InlineTransport(built)
@@ -92,4 +102,5 @@ class InlineRun:
 
     def close(self) -> None:
         self.transport.close()
-        self.recorder.close()
+        for recorder in self.recorders:
+            recorder.close()

@@ -13,9 +13,13 @@ instant at which a message it does not know of yet could reach it:
   other participants;
 - ``q``'s own sends cannot come back to it within its window, because a participant
   ends its window after the instant of its first send;
-- the plant never sends by itself: when the PSoC stops before an input read, the
+- the plant never sends by itself: when a PSoC stops before an input read, the
   plant alone is granted up to that read's instant and its sample goes back to the
-  PSoC as the next window's first message.
+  PSoC as the next window's first message. In a fleet the plant integrates every
+  robot at once, so it is granted to the earliest read of any PSoC only when every
+  other PSoC has sent all its pin changes before that instant (it has reached it, or
+  cannot act before it); robots are joined only through the plant, so each robot's
+  message paths are worked out on its own nodes.
 
 The CAN bus is run up to the earliest instant at which a submission it does not
 know of yet could still take part in an arbitration. Quiet intervals are jumped in
@@ -31,10 +35,10 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Protocol
 
+from network import fleet
 from network.errors import ConfigError
-from network.media import CAN_NODES, WIRING, Media
+from network.media import Media
 from network.profile import WallProfile
-from network.roles import NODES
 from network.scenario import check_keys, require_number, section
 from network.window import NEVER_NS, REPLY, Done, Envelope, Grant
 
@@ -63,6 +67,10 @@ def run_settings(scenario: dict) -> dict:
     epoch = require_number(table.get("epoch_s", 0), "run.epoch_s", integer=True, minimum=0, maximum=2**33 - 1)
     return {"seed": require_number(table.get("seed", 1), "run.seed", integer=True), "on_node_loss": on_loss,
             "epoch_s": epoch}
+
+
+def robot_of(role: str) -> int:
+    return fleet.split(role)[1]
 
 
 class Transport(Protocol):
@@ -164,12 +172,12 @@ class _Clock:
 
 class Conductor:
     def __init__(self, transport: Transport, media: Media, config: ConductorConfig,
-                 pacer: Pacer, roles: Iterable[str] = NODES) -> None:
+                 pacer: Pacer, roles: Iterable[str] | None = None) -> None:
         self.transport = transport
         self.media = media
         self.config = config
         self.pacer = pacer
-        self.roles = tuple(roles)
+        self.roles = tuple(fleet.nodes(media.robots) if roles is None else roles)
         self.active = tuple(r for r in self.roles if r != PASSIVE)
         self.lost: dict[str, int] = {}  # a dead node: the instant it had reached (docs/design.md §1)
         self.on_loss: Callable[[str, int, str], None] = lambda role, t_ns, reason: None
@@ -190,6 +198,10 @@ class Conductor:
         self._edges = {without: [(p, q, d) for p, q, d in edges if without not in (p, q)]
                        for without in (None, *self.active)}
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
+        # a robot's nodes: the media join only those, so the shortest paths never leave them
+        self._bus = {p: self.media.bus_index(p) for p in self.active}
+        self._group = {p: tuple(r for r in self.active if robot_of(r) == robot_of(p)) for p in self.active}
+        self._on_bus = [tuple(p for p in self.active if self._bus[p] == b) for b in range(len(self.media.buses))]
 
     def lose(self, role: str, reason: str) -> None:
         """A node's process is gone: a hardware fault of that node. It stays dead at the
@@ -215,7 +227,7 @@ class Conductor:
         return self._t_ns[1]
 
     def _virtual_ns(self) -> int:
-        earliest = self._earliest_activity(self.media.can.next_delivery_bound_ns())
+        earliest = self._earliest_activity(self._bounds())
         return min([self.horizon_ns, *(max(self.clocks[p].reached_ns, earliest[p]) for p in self.active)])
 
     # ------------------------------------------------------------------ rounds
@@ -254,7 +266,7 @@ class Conductor:
 
     def commit_ns(self) -> int:
         """Where an outside input enters: nothing granted so far can have passed it."""
-        return max(self.horizon_ns, self.media.can.now_ns)
+        return max(self.horizon_ns, *(bus.now_ns for bus in self.media.buses))
 
     def _accept(self, role: str, grant: Grant, done: Done) -> None:
         if done.error:
@@ -268,9 +280,9 @@ class Conductor:
         clock.lookahead_ns = done.lookahead_ns
         clock.sample_ns = done.sample_ns
         clock.grants += 1
-        if role == PASSIVE:          # the sample is on its way: the reader may go on
+        if role == PASSIVE:          # the samples are on their way: the readers may go on
             for other in self.active:
-                if self.clocks[other].sample_ns == done.reached_ns and WIRING.get(other) == PASSIVE:
+                if self.clocks[other].sample_ns == done.reached_ns and self.media.reads_plant(other):
                     self.clocks[other].sample_ns = None
         for env in done.outbox:
             if env.kind == REPLY:
@@ -284,34 +296,44 @@ class Conductor:
         if grants:
             return grants        # a read waits: answer it first, the others go on with the reader
         while True:
-            bus_was = self.media.can.now_ns
-            self._advance_can(self._earliest_activity(self.media.can.next_delivery_bound_ns()), limit_ns)
-            bus = self.media.can.next_delivery_bound_ns()
-            earliest = self._earliest_activity(bus)
+            buses_were = [bus.now_ns for bus in self.media.buses]
+            self._advance_can(self._earliest_activity(self._bounds()), limit_ns)
+            bounds = self._bounds()
+            earliest = self._earliest_activity(bounds)
             for q in self.active:
-                self._maybe_grant(q, earliest, bus, limit_ns, grants)
-            # a round in which only the bus moved (a frame reached its end) plans again
-            if grants or self.media.can.now_ns == bus_was:
+                self._maybe_grant(q, earliest, bounds, limit_ns, grants)
+            # a round in which only a bus moved (a frame reached its end) plans again
+            if grants or [bus.now_ns for bus in self.media.buses] == buses_were:
                 break
         if not grants and self.finished_active():
             self._final_plant_grant(grants)
         return grants
 
-    def _maybe_grant(self, q: str, earliest: dict[str, int], bus: int | None, limit_ns: int,
+    def _maybe_grant(self, q: str, earliest: dict[str, int], bounds: list[int | None], limit_ns: int,
                      grants: dict[str, Grant]) -> None:
         clock = self.clocks[q]
         if clock.sample_ns is not None:
             return                               # waits for the plant's sample
-        t_end = min(self._earliest_unknown_input(q, earliest, bus), limit_ns)
+        t_end = min(self._earliest_unknown_input(q, earliest, bounds), limit_ns)
         # an idle participant is woken only when it has something to do, or to end the run
         if t_end > clock.reached_ns and (earliest[q] < t_end or t_end == self.target_ns()):
             grants[q] = self._grant(q, t_end)
 
     def _sample_grant(self, grants: dict[str, Grant]) -> None:
-        for role in self.active:
-            t_sample = self.clocks[role].sample_ns
-            if t_sample is not None and WIRING.get(role) == PASSIVE and PASSIVE not in grants:
-                grants[PASSIVE] = self._grant(PASSIVE, t_sample, inclusive=True)
+        """The plant to the earliest waiting read, once every PSoC's pin changes before it are
+        known: each other PSoC has reached that instant, waits for a later read, or cannot act
+        before it. The reads of every PSoC waiting at that instant are answered at once."""
+        readers = [r for r in self.active if self.media.reads_plant(r)]
+        waiting = {r: self.clocks[r].sample_ns for r in readers if self.clocks[r].sample_ns is not None}
+        if not waiting or PASSIVE not in self.clocks or PASSIVE in self.lost:
+            return
+        t_read = min(waiting.values())
+        if len(readers) > len(waiting):
+            earliest = self._earliest_activity(self._bounds())
+            if any(max(self.clocks[r].reached_ns, earliest[r]) < t_read for r in readers if r not in waiting):
+                return
+        self.media.request_samples(t_read, [robot_of(r) for r in readers if waiting.get(r) == t_read])
+        grants[PASSIVE] = self._grant(PASSIVE, t_read, inclusive=True)
 
     def _final_plant_grant(self, grants: dict[str, Grant]) -> None:
         # not at a pause: the plant's integration steps would be cut where no read cuts them
@@ -328,9 +350,13 @@ class Conductor:
         inbox = self.media.inbox(role, t_start, t_end_ns + 1 if inclusive else t_end_ns)
         return Grant(self.seq, t_start, t_end_ns, inbox)
 
-    def _earliest_activity(self, bus: int | None) -> dict[str, int]:
-        """a_p: the earliest instant each participant may act (and so send); ``bus`` is
-        the CAN medium's bound on its next delivery."""
+    def _bounds(self) -> list[int | None]:
+        """Each CAN bus's bound on its next delivery."""
+        return [bus.next_delivery_bound_ns() for bus in self.media.buses]
+
+    def _earliest_activity(self, bounds: list[int | None]) -> dict[str, int]:
+        """a_p: the earliest instant each participant may act (and so send); ``bounds`` are
+        the CAN buses' bounds on their next deliveries."""
         out = {}
         for p in self.active:
             clock = self.clocks[p]
@@ -338,38 +364,42 @@ class Conductor:
             d = self.media.next_delivery_ns(p)
             if d is not None and d < t:
                 t = d
-            if bus is not None and bus < t and p in CAN_NODES:
-                t = bus
+            b = self._bus[p]
+            if b is not None and bounds[b] is not None and bounds[b] < t:
+                t = bounds[b]
             out[p] = t
         return out
 
-    def _earliest_send(self, earliest: dict[str, int], without: str | None = None) -> dict[str, int]:
-        """EOT_p: the earliest instant each participant may send, through chains of
-        messages among the others (Bellman-Ford on a handful of nodes)."""
-        eot = {p: t for p, t in earliest.items() if p != without}
-        edges = self._edges[without]
+    def _earliest_send(self, earliest: dict[str, int], group: tuple[str, ...],
+                       without: str | None = None) -> dict[str, int]:
+        """EOT_p: the earliest instant each participant of ``group`` may send, through chains
+        of messages among the others (Bellman-Ford on a handful of nodes)."""
+        eot = {p: earliest[p] for p in group if p != without}
+        edges = [(p, q, d) for p, q, d in self._edges[without] if p in eot and q in eot]
         for _ in range(len(eot) - 1):
             for p, q, d in edges:
                 if eot[p] + d < eot[q]:
                     eot[q] = eot[p] + d
         return eot
 
-    def _earliest_unknown_input(self, q: str, earliest: dict[str, int], bus: int | None) -> int:
-        eot = self._earliest_send(earliest, without=q)
+    def _earliest_unknown_input(self, q: str, earliest: dict[str, int], bounds: list[int | None]) -> int:
+        eot = self._earliest_send(earliest, self._group[q], without=q)
         t = min((eot[p] + d for p, d in self._into[q]), default=NEVER_NS)
-        if q in CAN_NODES and bus is not None and bus < t:
-            t = bus
+        b = self._bus[q]
+        if b is not None and bounds[b] is not None and bounds[b] < t:
+            t = bounds[b]
         return t
 
     def _advance_can(self, earliest: dict[str, int], limit_ns: int) -> None:
-        """Run the bus up to where a submission not known yet could still change it:
+        """Run each bus up to where a submission not known yet could still change it:
         one sent at ``t`` waits for the bus to be free, so it counts from max(t, bus free)."""
-        eot = self._earliest_send(earliest)
-        bus_free = self.media.can.bus_free_ns
-        t = min((max(eot[p], bus_free) for p in CAN_NODES if p in eot), default=NEVER_NS)
-        t = min(t, limit_ns)
-        if t < NEVER_NS:
-            self.media.advance_can(t)
+        for b, nodes in enumerate(self._on_bus):
+            eot = self._earliest_send(earliest, self._group[nodes[0]]) if nodes else {}
+            bus_free = self.media.buses[b].bus_free_ns
+            t = min((max(eot[p], bus_free) for p in nodes if p in eot), default=NEVER_NS)
+            t = min(t, limit_ns)
+            if t < NEVER_NS:
+                self.media.advance_can(t, b)
 
     # ----------------------------------------------------------------- the run
     def target_ns(self) -> int | None:

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from network.errors import ConfigError
 from network.scenario import check_keys, require_number
@@ -128,3 +128,19 @@ def _table(scenario: dict[str, Any]) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise ConfigError("fleet: expected a table")
     return table
+
+
+def build_node(factory: Callable[..., Any], name: str, scenario: dict[str, Any], run_dir: Path | None,
+               robot: int) -> Any:
+    """Robot ``robot``'s ``name`` node (a participant), made by ``factory(scenario=, run_dir=)``
+    from its view of the scenario, writing into its own directory, under its fleet role."""
+    node = factory(scenario=robot_scenario(scenario, robot),
+                   run_dir=None if run_dir is None else robot_dir(run_dir, robot))
+    node.role = role(name, robot)
+    return node
+
+
+def run_root(files_dir: Path, scenario: dict[str, Any]) -> Path:
+    """The run directory, from the directory a node of ``scenario``'s robot writes into."""
+    robot = scenario.get("robot", {}).get("index", 1) if isinstance(scenario.get("robot"), dict) else 1
+    return Path(files_dir) if robot == 1 else Path(files_dir).parent

@@ -86,7 +86,8 @@ PAYLOAD_CHECKS = {
     CAN: _can_payload,
     ETH: lambda p: (isinstance(p, (list, tuple)) and len(p) == 3 and isinstance(p[0], str)
                     and isinstance(p[1], str) and isinstance(p[2], bytes)),
-    SIGNAL: lambda p: isinstance(p, (list, tuple)) and len(p) == 2 and isinstance(p[0], str),
+    # [name, value] at a PSoC's pins; [name, value, robot] at the plant's (network/media.py)
+    SIGNAL: lambda p: isinstance(p, (list, tuple)) and len(p) in (2, 3) and isinstance(p[0], str),
     INPUT: lambda p: isinstance(p, (list, tuple)) and len(p) == 2 and _int(p[0]),
 }
 

@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from network import fleet
 from network.can.node_bus import WindowCanBus
 from network.participant import Participant, run_file
 from network.window import CAN, SIGNAL, Envelope, Step
@@ -78,7 +79,8 @@ class PsocNode(Participant):
                         lambda: k.pend_interrupt("isr_i2c"), per.i2c_speed_hz)
         adc = SarAdc(inputs.volts, clock, bits=per.adc_bits, vref_v=per.adc_vref_v,
                      conversion_ns=per.adc_conversion_ns)
-        self.uart_port = UartPort(run_file(run_dir, UART_LOG) if run_dir else None, with_pty=paced_run(run_dir))
+        self.uart_port = UartPort(run_file(run_dir, UART_LOG) if run_dir else None,
+                                  with_pty=paced_run(fleet.run_root(run_dir, scenario) if run_dir else None))
         if run_dir and self.uart_port.pty_path:
             (run_dir / UART_PTY_FILE).write_text(self.uart_port.pty_path + "\n")
         uart = Uart(clock, self.uart_port.write, baud=per.uart_baud, tx_buffer_bytes=per.uart_tx_buffer_bytes)
