@@ -32,6 +32,14 @@ _COS, _SIN = kinematics.DRIVE_COS, kinematics.DRIVE_SIN
 STABILITY_LIMIT = 1.0
 
 
+def check_forward(now_ns: int, t_ns: int) -> None:
+    """An advance_to target: an int of nanoseconds, not before now."""
+    if not isinstance(t_ns, int):
+        raise TypeError(f"t_ns must be an int of nanoseconds, got {type(t_ns).__name__}")
+    if t_ns < now_ns:
+        raise ValueError(f"advance_to({t_ns}): time runs forward only (now {now_ns})")
+
+
 def _number(value: float, name: str, lo: float, hi: float) -> float:
     """A finite float in [lo, hi] or ValueError (inputs from the peripherals)."""
     try:
@@ -70,6 +78,7 @@ class Plant:
         self._floor = params.floor
         rng_gp, rng_cmps, rng_acc = streams(seed, 3)
         self.arena = Arena(params.arena.walls)
+        self.scene = self.arena                # what the rangers see; a world adds the other robots
         self.wall_contacts = 0                 # contact resolutions so far (plant/contact.py)
         self.gp2d02 = Gp2d02Bank(params.gp2d02, params.body.rim_radius, rng_gp)
         self.compass = Compass(params.cmps03, rng_cmps)
@@ -140,19 +149,38 @@ class Plant:
 
     def advance_to(self, t_ns: int) -> None:
         """Integrate from the current time to t_ns with the inputs held."""
-        if not isinstance(t_ns, int):
-            raise TypeError(f"t_ns must be an int of nanoseconds, got {type(t_ns).__name__}")
-        if t_ns < self.t_ns:
-            raise ValueError(f"advance_to({t_ns}): time runs forward only (now {self.t_ns})")
-        h = self.step_ns
-        t = self.t_ns
-        while t < t_ns:
-            nxt = min((t // h + 1) * h, t_ns)
-            self._step(nxt - t)
-            t = nxt
-            self.t_ns = t
-            if t >= self.compass.next_update_ns:
-                self.compass.measure(t, self.body.theta)
+        check_forward(self.t_ns, t_ns)
+        while self.t_ns < t_ns:
+            self.integrate_step(self.step_end(t_ns))
+            self.finish_step()
+
+    def step_end(self, t_ns: int) -> int:
+        """Where the next step from now ends on the way to t_ns: the next multiple of
+        step_ns, or t_ns itself when that comes first (a window edge off the grid)."""
+        return min((self.t_ns // self.step_ns + 1) * self.step_ns, t_ns)
+
+    def integrate_step(self, t_end_ns: int) -> None:
+        """One step of the body, wheels and accelerometer to t_end_ns, contacts not yet
+        resolved: a world of several robots resolves theirs between this and finish_step."""
+        b = self.body
+        h_ns = t_end_ns - self.t_ns
+        u, v, w = b.u, b.v, b.omega
+        su, sv, dth, f0 = b.step(h_ns, self._forces)
+        du, dv, dw = (f0[0] + b.mass * w * v) / b.m_t, (f0[1] - b.mass * w * u) / b.m_t, f0[2] / b.j_t
+        self.accel.update(h_ns, *sensed_acceleration(du, dv, dw, u, v, w, *self._mount))
+        r, ldth, phi = self.radius, self.l * dth, self._phi
+        phi[0] += (-su + ldth) / r
+        phi[1] += (_COS[1] * su + _SIN[1] * sv + ldth) / r
+        phi[2] += (_COS[2] * su + _SIN[2] * sv + ldth) / r
+        self.t_ns = t_end_ns
+
+    def finish_step(self) -> None:
+        """End the step: the walls, last, so the body never ends inside one; then the compass."""
+        arena = self.params.arena
+        self.wall_contacts += resolve_wall_contacts(self.body, self.arena, self.params.body.rim_radius,
+                                                    arena.restitution, arena.wall_friction, arena.rest_speed)
+        if self.t_ns >= self.compass.next_update_ns:
+            self.compass.measure(self.t_ns, self.body.theta)
 
     def _forces(self, u: float, v: float, w: float) -> tuple[float, float, float]:
         """Applied generalised forces (F_u, F_v in N, T in N m) at body velocities (u, v, ω):
@@ -171,20 +199,6 @@ class Plant:
         fv = _SIN[1] * f2 + _SIN[2] * f3 - fl.viscous * v - fl.coulomb * sv
         tw = l * (f1 + f2 + f3) - fl.viscous_rot * w - fl.coulomb_rot * sw
         return fu, fv, tw
-
-    def _step(self, h_ns: int) -> None:
-        b = self.body
-        u, v, w = b.u, b.v, b.omega
-        su, sv, dth, f0 = b.step(h_ns, self._forces)
-        arena = self.params.arena
-        self.wall_contacts += resolve_wall_contacts(b, self.arena, self.params.body.rim_radius,
-                                                    arena.restitution, arena.wall_friction, arena.rest_speed)
-        du, dv, dw = (f0[0] + b.mass * w * v) / b.m_t, (f0[1] - b.mass * w * u) / b.m_t, f0[2] / b.j_t
-        self.accel.update(h_ns, *sensed_acceleration(du, dv, dw, u, v, w, *self._mount))
-        r, ldth, phi = self.radius, self.l * dth, self._phi
-        phi[0] += (-su + ldth) / r
-        phi[1] += (_COS[1] * su + _SIN[1] * sv + ldth) / r
-        phi[2] += (_COS[2] * su + _SIN[2] * sv + ldth) / r
 
     # ---- ground truth -------------------------------------------------------------
 
@@ -239,10 +253,10 @@ class Plant:
     def gp2d02_latch(self, i: int, t_ns: int) -> int:
         """Sensor i (0..7) starts a measurement at t (Vin low): latch and return its byte.
 
-        The distance is ray cast at the plant's current pose (advance to t first)."""
+        The distance is ray cast into ``scene`` at the plant's current pose (advance to t first)."""
         if i not in range(len(self.gp2d02)):
             raise ValueError(f"GP2D02 index {i!r}: must be 0..{len(self.gp2d02) - 1}")
-        return self.gp2d02.latch(i, t_ns, self.pose(), self.arena)
+        return self.gp2d02.latch(i, t_ns, self.pose(), self.scene)
 
     def gp2d02_value(self, i: int) -> int:
         """The byte latched last by sensor i (shifted out MSB first by the 8 clocks)."""
