@@ -32,3 +32,12 @@ class NormalStream:
 def streams(seed: int, count: int) -> list[NormalStream]:
     """``count`` independent streams from one seed."""
     return [NormalStream(s) for s in np.random.SeedSequence(seed).spawn(count)]
+
+
+def robot_seed(seed: int, robot: int) -> int:
+    """Robot ``robot``'s (1-based) plant seed in a world of several: robot 1 keeps the run's
+    seed, so a one-robot world draws what a lone plant draws; robot k > 1 gets a 64-bit seed
+    hashed from (seed, k) by SeedSequence, so no two robots of a run share a stream."""
+    if robot == 1:
+        return seed
+    return int(np.random.SeedSequence([seed, robot]).generate_state(1, np.uint64)[0])
