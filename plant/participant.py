@@ -1,13 +1,19 @@
-"""The plant as a participant: the robot's physics between the PSoC's pins.
+"""The plant as a participant: the world's physics between the PSoCs' pins, one process
+for every robot of the fleet (network/fleet.py).
 
-The plant never sends by itself: the hub grants it a window only when the PSoC
-stops before an input read, ending exactly at that read's instant. Signals from
-the PSoC (H-bridge inputs, GP2D02 measurement starts) up to and including that
-instant are applied at their own instants; the plant integrates to the window end
-and answers with one sensor frame (encoder counts, accelerometer volts, compass
-registers, latched GP2D02 bytes) sampled at it, so the read sees the robot at its
-own instant.
-Ground truth is written to ``ground_truth.csv`` every ``SAMPLE_NS``.
+The plant never sends by itself. Every signal names its robot k (1-based):
+
+* ``Envelope(t, "sig", [name, value, k])``: a pin change of robot k's PSoC (``bridge``,
+  ``gp2d02_start``, ``cmps03_write``), applied at its own instant;
+* ``Envelope(t, "sig", ["sample", None, k])``: robot k's PSoC is about to read its inputs
+  at t (the hub puts it after that instant's pin changes). The plant integrates the world
+  to t and answers ``Envelope(t, "sig", ["sensors", frame, k])`` with robot k's sensor frame
+  (encoder counts, accelerometer volts, compass registers, latched GP2D02 bytes), so the
+  read sees the robot at its own instant. Requests of one instant are answered in the order
+  they came.
+
+Anything else is counted and dropped. Each robot's ground truth is written to
+``ground_truth.csv`` in its own directory (``network.fleet.robot_dir``) every ``SAMPLE_NS``.
 """
 
 from __future__ import annotations
@@ -16,89 +22,127 @@ import csv
 from pathlib import Path
 from typing import Any
 
+from network.fleet import robot_dir
 from network.participant import Participant, RecordFile, run_file
 from network.scenario import section
 from network.window import SIGNAL, Envelope, Step
 from plant.model import Plant
+from plant.world import World
 
 SAMPLE_NS = 10_000_000
 TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "u_mps", "v_mps", "omega_radps",
                  "wheel1_radps", "wheel2_radps", "wheel3_radps")
+PIN_SIGNALS = ("bridge", "gp2d02_start", "cmps03_write")
+SAMPLE = "sample"
 
 
-def make_plant(scenario: dict[str, Any]) -> Plant:
-    return Plant.from_scenario(section(scenario, "plant"), seed=int(section(scenario, "run").get("seed", 1)))
+def make_world(scenario: dict[str, Any]) -> World:
+    return World.from_scenario(scenario, seed=int(section(scenario, "run").get("seed", 1)))
 
 
 class PlantNode(Participant):
     role = "plant"
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
-        self.plant = make_plant(scenario)
+        self.world = make_world(scenario)
         self._next_sample_ns = 0
-        self._file = RecordFile(run_file(run_dir, "ground_truth.csv")) if run_dir else None
-        self._csv = csv.writer(self._file.file, lineterminator="\n") if self._file else None
-        if self._csv:
-            self._csv.writerow(TRUTH_COLUMNS)
+        self._files = [RecordFile(run_file(robot_dir(run_dir, k), "ground_truth.csv"))
+                       for k in range(1, len(self.world) + 1)] if run_dir else []
+        self._csvs = [csv.writer(f.file, lineterminator="\n") for f in self._files]
+        for writer in self._csvs:
+            writer.writerow(TRUTH_COLUMNS)
         self.ignored_signals = 0
 
+    @property
+    def plant(self) -> Plant:
+        """Robot 1, the robot of a one-robot run."""
+        return self.world.robots[0]
+
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
-        """The inbox may hold pin changes at ``t_end_ns`` itself: they came before the read."""
+        """The inbox may hold pin changes and sample requests at ``t_end_ns`` itself: they
+        came before the read."""
+        outbox = []
         for env in inbox:
             self._run_to(env.t_ns)
-            if env.kind == SIGNAL and isinstance(env.payload, (list, tuple)) and len(env.payload) == 2:
-                self._apply(env.t_ns, *env.payload)
+            signal = self._decode(env)
+            if signal is None:
+                continue
+            name, value, k = signal
+            if name == SAMPLE:
+                outbox.append(Envelope(env.t_ns, SIGNAL, ["sensors", self.sensor_frame(k), k]))
             else:
-                self.ignored_signals += 1
-                self.malformed.drop("signal", env.t_ns, f"a {env.kind} envelope on the plant's pins")
+                self._apply(env.t_ns, name, value, k)
         self._run_to(t_end_ns)
-        return Step([Envelope(t_end_ns, SIGNAL, ["sensors", self.sensor_frame()])], t_end_ns)
+        return Step(outbox, t_end_ns)
+
+    def _decode(self, env: Envelope) -> tuple[str, Any, int] | None:
+        """(name, value, robot) of a well-formed signal; anything else is counted and dropped."""
+        payload = env.payload
+        if env.kind != SIGNAL or not isinstance(payload, (list, tuple)) or len(payload) != 3:
+            return self._drop(env.t_ns, f"a {env.kind} envelope on the plant's pins: expected [name, value, robot]")
+        name, value, k = payload
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= len(self.world):
+            return self._drop(env.t_ns, f"signal for robot {k!r:.20}: the world has robots 1..{len(self.world)}")
+        if name == SAMPLE and value is not None:
+            return self._drop(env.t_ns, f"sample request with a value {value!r:.40}: expected None")
+        if name != SAMPLE and name not in PIN_SIGNALS:
+            return self._drop(env.t_ns, f"unknown signal {name!r:.40}")
+        return name, value, k
+
+    def _drop(self, t_ns: int, reason: str) -> None:
+        self.ignored_signals += 1
+        self.malformed.drop("signal", t_ns, reason)
 
     def _run_to(self, t_ns: int) -> None:
         while self._next_sample_ns <= t_ns:
-            self.plant.advance_to(self._next_sample_ns)
+            self.world.advance_to(self._next_sample_ns)
             self._record()
             self._next_sample_ns += SAMPLE_NS
-        self.plant.advance_to(t_ns)
+        self.world.advance_to(t_ns)
 
-    def _apply(self, t_ns: int, name: str, value: Any) -> None:
-        """One pin change from the PSoC; a malformed one is counted and ignored."""
+    def _apply(self, t_ns: int, name: str, value: Any, k: int) -> None:
+        """One pin change of robot k's PSoC; a malformed value is counted and ignored."""
+        plant = self.world.robot(k)
         try:
             if name == "bridge":
                 wheel, duty, direction, brake = value
-                self.plant.set_bridge(wheel, duty, direction, brake)
+                plant.set_bridge(wheel, duty, direction, brake)
             elif name == "gp2d02_start":
                 # all eight Vin inputs share one PSoC pin: every sensor starts at once
                 for i in (range(8) if value == "all" else (value,)):
-                    self.plant.gp2d02_latch(i, t_ns)
-            elif name == "cmps03_write":
-                self.plant.cmps03_write(*value)
+                    plant.gp2d02_latch(i, t_ns)
             else:
-                raise ValueError(f"unknown signal {name!r}")
+                plant.cmps03_write(*value)
         except (ValueError, TypeError) as err:
-            self.ignored_signals += 1
-            self.malformed.drop("signal", t_ns, f"signal {name!r:.40} ignored: {err}")
+            self._drop(t_ns, f"signal {name!r:.40} for robot {k} ignored: {err}")
 
-    def sensor_frame(self) -> dict[str, Any]:
-        p = self.plant
+    def sensor_frame(self, k: int = 1) -> dict[str, Any]:
+        p = self.world.robot(k)
         return {"encoders": list(p.encoder_counts()), "accel_v": list(p.accelerometer_volts()),
                 "cmps03": p.cmps03_registers(), "gp2d02": [p.gp2d02_value(i) for i in range(8)]}
 
     def _record(self) -> None:
-        if self._csv is None:
-            return
-        p = self.plant
-        values = (*p.pose(), *p.body_velocity(), *p.wheel_speeds())
-        self._csv.writerow((p.t_ns, *(f"{v:.6f}" for v in values)))
-        self._file.written(p.t_ns)
+        for p, writer, file in zip(self.world.robots, self._csvs, self._files):
+            values = (*p.pose(), *p.body_velocity(), *p.wheel_speeds())
+            writer.writerow((p.t_ns, *(f"{v:.6f}" for v in values)))
+            file.written(p.t_ns)
 
     def status(self) -> dict[str, Any]:
-        x, y, theta = self.plant.pose()
-        return {"t_virtual_s": self.plant.t_ns / 1e9,
-                "ground_truth": {"x_m": x, "y_m": y, "theta_rad": theta},
-                "ignored_signals": self.ignored_signals,
-                "state": self.plant.state_dict()}
+        out = {"t_virtual_s": self.world.t_ns / 1e9,
+               "ground_truth": _ground_truth(self.plant),
+               "ignored_signals": self.ignored_signals,
+               "state": self.plant.state_dict()}
+        if len(self.world) > 1:
+            out["robots"] = [{"robot": k, "ground_truth": _ground_truth(p), "state": p.state_dict(),
+                              "robot_contacts": n}
+                             for k, (p, n) in enumerate(zip(self.world.robots, self.world.robot_contacts), 1)]
+        return out
 
     def close(self) -> None:
-        if self._file:
-            self._file.close()
+        for file in self._files:
+            file.close()
+
+
+def _ground_truth(p: Plant) -> dict[str, float]:
+    x, y, theta = p.pose()
+    return {"x_m": x, "y_m": y, "theta_rad": theta}

@@ -1,17 +1,20 @@
-"""Several robots in one arena (plant/world.py, plant/contact.py, plant/scene.py;
-docs/plant.md "Several robots")."""
+"""Several robots in one arena (plant/world.py, plant/contact.py, plant/scene.py, the
+plant participant; docs/plant.md "Several robots")."""
 
 import copy
+import csv
 import math
 
 import pytest
 
+from network.window import SIGNAL, Envelope
 from plant import kinematics
 from plant.body import RigidBody
 from plant.contact import resolve_body_contacts
 from plant.model import Plant
 from plant.noise import robot_seed
 from plant.params import base_section, read
+from plant.participant import TRUTH_COLUMNS, PlantNode
 from plant.world import World
 
 MS = 1_000_000
@@ -198,3 +201,66 @@ def test_a_ranger_misses_a_robot_beside_its_ray():
     world = World.from_scenario(scenario(2, [[0.0, 0.0, 0.0], [0.40, 2 * R, 0.0]]), seed=1)
     world.gp2d02_latch(1, 0, 0)
     assert world.robot(1).gp2d02.distance_cm[0] == pytest.approx(100 * (3.0 - R), abs=1e-9)
+
+
+# ---- the participant ---------------------------------------------------------------------
+
+def sig(t, *payload):
+    return Envelope(t, SIGNAL, list(payload))
+
+
+def bridge(t, k, wheel, duty):
+    return sig(t, "bridge", [wheel, duty, 1, False], k)
+
+
+def test_the_plant_answers_sample_requests_only(tmp_path):
+    node = PlantNode(scenario(), tmp_path)
+    step = node.advance(0, 20 * MS, [bridge(5 * MS, 1, 0, 0.5)])
+    assert step.outbox == [] and step.reached_ns == 20 * MS
+    step = node.advance(20 * MS, 40 * MS, [bridge(40 * MS, 1, 1, 0.5), sig(40 * MS, "sample", None, 1)])
+    [answer] = step.outbox
+    assert answer.t_ns == 40 * MS and answer.kind == SIGNAL and answer.payload[0::2] == ["sensors", 1]
+    assert answer.payload[1]["encoders"] == list(node.plant.encoder_counts())
+    assert node.plant.t_ns == 40 * MS and node.plant.state_dict()["bridge2_duty"] == 0.5
+    assert set(node.status()) == {"t_virtual_s", "ground_truth", "ignored_signals", "state"}
+    node.close()
+    rows = list(csv.reader((tmp_path / "ground_truth.csv").open()))
+    assert tuple(rows[0]) == TRUTH_COLUMNS and [int(r[0]) for r in rows[1:]] == [0, 10 * MS, 20 * MS, 30 * MS, 40 * MS]
+    assert not (tmp_path / "robot2").exists()
+
+
+def test_a_fleet_plant_answers_each_robot_in_the_order_asked(tmp_path):
+    node = PlantNode(scenario(3, [[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), tmp_path)
+    t = 30 * MS
+    inbox = [bridge(MS, 2, 0, 0.8), sig(t, "gp2d02_start", "all", 3), sig(t, "sample", None, 3),
+             sig(t, "sample", None, 1), sig(t, "sample", None, 2)]
+    step = node.advance(0, t, inbox)
+    assert [env.payload[2] for env in step.outbox] == [3, 1, 2]
+    assert all(env.t_ns == t and env.payload[0] == "sensors" for env in step.outbox)
+    assert [env.payload[1]["encoders"] for env in step.outbox] == \
+        [list(node.world.robot(k).encoder_counts()) for k in (3, 1, 2)]
+    assert step.outbox[0].payload[1]["gp2d02"] == list(node.world.robot(3).gp2d02_values())
+    assert node.world.robot(3).gp2d02.latched_at_ns[0] == t and node.world.robot(1).gp2d02.latched_at_ns[0] == -1
+    status = node.status()
+    assert [r["robot"] for r in status["robots"]] == [1, 2, 3]
+    assert status["ground_truth"] == status["robots"][0]["ground_truth"]
+    assert status["robots"][1]["state"]["bridge1_duty"] == 0.8 and status["robots"][2]["robot_contacts"] == 0
+    node.close()
+    for k, path in ((1, tmp_path), (2, tmp_path / "robot2"), (3, tmp_path / "robot3")):
+        rows = list(csv.reader((path / "ground_truth.csv").open()))
+        assert tuple(rows[0]) == TRUTH_COLUMNS and len(rows) == 1 + 4
+        assert float(rows[1][1]) == pytest.approx(float(k - 2), abs=1e-6)
+
+
+def test_malformed_signals_are_counted_and_dropped():
+    node = PlantNode(scenario(2), None)
+    t = MS
+    bad = [sig(t, "bridge", [0, 0.5, 1, False]),                 # no robot index
+           sig(t, "bridge", [0, 0.5, 1, False], 0), sig(t, "bridge", [0, 0.5, 1, False], 3),
+           sig(t, "bridge", [0, 0.5, 1, False], True), sig(t, "bridge", [0, 0.5, 1, False], "1"),
+           sig(t, "warp", 1, 1), sig(t, "sample", 0, 1), sig(t, "bridge", [7, 0.5, 1, False], 1),
+           sig(t, "bridge", "fast", 2), sig(t, "cmps03_write", [3], 1), Envelope(t, "can", [1, 2, 3]),
+           Envelope(t, SIGNAL, "sample"), Envelope(t, SIGNAL, None)]
+    step = node.advance(0, 2 * MS, bad)
+    assert step.outbox == [] and node.ignored_signals == len(bad) == node.malformed.total
+    assert all(p.state_dict()["bridge1_duty"] == 0.0 for p in node.world.robots)
