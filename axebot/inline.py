@@ -30,7 +30,7 @@ def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
 
 
 SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report",
-                     "replay_of")
+                     "replay_of", "fleet")
 
 
 def check_scenario(scenario: dict[str, Any]) -> None:

@@ -3,6 +3,9 @@
 It takes goals from the scenario's mission and from ``axebot goal``, sends them to
 the mbed over the Ethernet link, and keeps what the robot reports (odometry,
 wheel speeds, PSoC and mbed health) for ``axebot status`` and ``telemetry.csv``.
+
+Goals come and odometry goes in the world frame; the PSoC has its own odometry frame,
+which is the world's only for a robot placed at the origin (nodes/netpc/frames.py).
 """
 
 from __future__ import annotations
@@ -18,16 +21,24 @@ from network.ethernet import schema
 from network.participant import Participant, run_file
 from network.scenario import check_keys, require_number
 from network.window import ETH, INPUT, NEVER_NS, REPLY, Envelope, Step
+from nodes.netpc.frames import OdometryFrame, start_pose
 from nodes.netpc.goals import validate_goal
 from nodes.netpc.telemetry import TelemetryLog
 
 TASK_NAMES = value_names("TaskStats", "task")
-MISSION_KEYS = ("at_s", "goal", "trajectory", "stop", "gains")
+MISSION_KEYS = ("at_s", "goal", "trajectory", "stop", "gains", "robot")  # robot: network.fleet checks it
 # the mission keys and the TrajectoryCircle signals (and so the DBC ranges) they are sent as
 TRAJECTORY_SIGNALS = {"radius_m": "radius", "omega_radps": "omega", "theta_rad": "theta"}
 TRAJECTORY_KEYS = tuple(TRAJECTORY_SIGNALS)
 # the most a SetGains frame can carry; the PSoC's own, narrower envelope is psoc.limits
 GAIN_LIMITS = {k: signal_range("SetGains", k)[1] for k in ("kp", "ki", "wheel_kp", "wheel_ki")}
+GOAL_FIELDS = ("x_m", "y_m", "theta_rad")
+# The §6.2 circle is centred on the odometry origin and starts at phase 0 there; the
+# TrajectoryCircle frame has no centre and no phase, so a world-frame circle cannot be
+# moved into the odometry frame of a robot placed anywhere but the origin.
+TRAJECTORY_OFF_ORIGIN = ("a trajectory circle is centred on the robot's odometry origin (the TrajectoryCircle "
+                         "frame has no centre or phase), so it is refused for a robot not started at the "
+                         "world origin: robot.start is {start}")
 
 
 COMMAND_KINDS = ("goal", "trajectory", "stop", "gains")
@@ -44,8 +55,10 @@ def parse_mission(scenario: dict[str, Any]) -> list[tuple[int, str, dict[str, An
         if not isinstance(step, dict):
             raise ConfigError(f"{where}: expected a table (at_s and one of goal, trajectory, stop, gains)")
         check_keys(step, MISSION_KEYS, where)
+        if "robot" in step:      # which robot of a fleet: network.fleet.check bounds it by the count
+            require_number(step["robot"], f"{where}.robot", integer=True, minimum=1)
         at_ns = int(round(require_number(step.get("at_s", 0.0), f"{where}.at_s", minimum=0) * 1e9))
-        steps.append((at_ns, *parse_command({k: v for k, v in step.items() if k != "at_s"}, where)))
+        steps.append((at_ns, *parse_command({k: v for k, v in step.items() if k not in ("at_s", "robot")}, where)))
     return sorted(steps, key=lambda s: s[0])
 
 
@@ -104,6 +117,8 @@ class NetpcAgent(Participant):
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path) -> None:
         self.mission = parse_mission(scenario)
+        self.frame = OdometryFrame(start_pose(scenario))
+        self._check_mission_frame()
         self.telemetry = TelemetryLog(run_file(run_dir, "telemetry.csv"))
         self._inbox: deque[Envelope] = deque()     # delivered, not reached yet
         self._out: list[Envelope] = []
@@ -131,7 +146,9 @@ class NetpcAgent(Participant):
             kind, fields = parse_command({k: v for k, v in request.items() if k != "cmd"}, kind)
         except ConfigError as err:
             raise ValueError(str(err)) from None
-        self._out.append(self._command(t_ns, kind, fields))
+        if kind == "goal":
+            self._odometry_goal(fields)        # a ValueError before anything is sent
+        self._user_command(t_ns, kind, fields)
         return {"cmd": kind, kind: command_value(kind, fields)}
 
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
@@ -148,7 +165,7 @@ class NetpcAgent(Participant):
             sent = len(self._out)
             if t_mission <= t_message:
                 _, kind, fields = self.mission.pop(0)
-                self._out.append(self._command(t_ns, kind, fields))
+                self._user_command(t_ns, kind, fields)
             else:
                 self._receive(self._inbox.popleft())
             if any(env.kind == ETH for env in self._out[sent:]):
@@ -157,10 +174,40 @@ class NetpcAgent(Participant):
         out, self._out = self._out, []
         return Step(out, stop, min(t_mission, t_message))
 
-    def _command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> Envelope:
-        self._seq += 1
+    def _check_mission_frame(self) -> None:
+        """A mission this robot's odometry frame cannot carry is refused before the run."""
+        for _, kind, fields in self.mission:
+            if kind == "trajectory" and not self.frame.identity:
+                raise ConfigError("mission: " + TRAJECTORY_OFF_ORIGIN.format(start=list(self.frame.start)))
+            if kind == "goal":
+                try:
+                    self._odometry_goal(fields)
+                except ValueError as err:
+                    raise ConfigError(f"mission: {err}") from None
+
+    def _odometry_goal(self, fields: dict[str, Any]) -> dict[str, Any]:
+        """A world-frame goal in the PSoC's odometry frame, if a GoalPose can carry it."""
+        if self.frame.identity:
+            return fields
+        odo = self.frame.to_odometry(tuple(fields[k] for k in GOAL_FIELDS))
+        try:
+            return dict(zip(GOAL_FIELDS, validate_goal(*odo)))
+        except UserError as err:
+            raise ValueError(f"in robot {list(self.frame.start)}'s odometry frame, {err}") from None
+
+    def _user_command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> None:
+        """A mission step or a live command (world frame): the user's goal is kept for status."""
+        if kind == "trajectory" and not self.frame.identity:
+            raise ValueError(TRAJECTORY_OFF_ORIGIN.format(start=list(self.frame.start)))
         if kind == "goal":
-            self.goal = (fields["x_m"], fields["y_m"], fields["theta_rad"])
+            self.goal = tuple(fields[k] for k in GOAL_FIELDS)
+        self._out.append(self._command(t_ns, kind, fields))
+
+    def _command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> Envelope:
+        """Every message the agent sends, world frame in, odometry frame out."""
+        if kind == "goal":
+            fields = self._odometry_goal(fields)
+        self._seq += 1
         self.last_command = {"type": kind, **fields}
         data = schema.encode(kind, seq=self._seq, **fields)
         return Envelope(t_ns, ETH, ["netpc", "mbed", data])
@@ -176,6 +223,8 @@ class NetpcAgent(Participant):
             self.malformed.drop("ethernet", env.t_ns, f"Ethernet message: {err}")
             return
         kind = msg["type"]
+        if kind == "odometry" and not self.frame.identity:
+            msg = {**msg, **dict(zip(GOAL_FIELDS, self.frame.to_world(tuple(msg[k] for k in GOAL_FIELDS))))}
         self.latest[kind] = msg
         self.last_seen_ns["psoc" if kind != "mbed_heartbeat" else "mbed"] = env.t_ns
         if kind == "odometry":
