@@ -190,16 +190,19 @@ def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:
 def check_scenario_at_the_edge(scenario: dict[str, Any]) -> None:
     """Every model built once (``check_scenario``), its refusal as one ConfigError line.
 
-    The mission is checked first: the NetPC is built last, and a failure after the other
-    nodes opened their CAN buses would add python-can's shutdown warnings to the line.
+    The mission and the NetPC's avoidance are checked first: the NetPC is built last, and a
+    failure after the other nodes opened their CAN buses would add python-can's shutdown
+    warnings to the line.
     The models' own ValueErrors (a seed < 0, a CAN tx_order) are worded for a user.
     """
     from axebot.inline import check_scenario
     from nodes.netpc.agent import parse_mission
+    from nodes.netpc.avoidance import read_params
 
     name = scenario.get("name", "scenario")
     try:
         parse_mission(scenario)
+        read_params(scenario)
         check_scenario(scenario)
     except UserError:
         raise

@@ -5,7 +5,9 @@ the mbed over the Ethernet link, and keeps what the robot reports (odometry,
 wheel speeds, PSoC and mbed health) for ``axebot status`` and ``telemetry.csv``.
 
 Goals come and odometry goes in the world frame; the PSoC has its own odometry frame,
-which is the world's only for a robot placed at the origin (nodes/netpc/frames.py).
+which is the world's only for a robot placed at the origin (nodes/netpc/frames.py). With
+``[fleet.avoidance]`` enabled, a goal is steered for (nodes/netpc/avoidance.py) rather
+than sent as it is.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from network.ethernet import schema
 from network.participant import Participant, run_file
 from network.scenario import check_keys, require_number
 from network.window import ETH, INPUT, NEVER_NS, REPLY, Envelope, Step
+from nodes.netpc.avoidance import Avoidance, read_params
 from nodes.netpc.frames import OdometryFrame, start_pose
 from nodes.netpc.goals import validate_goal
 from nodes.netpc.telemetry import TelemetryLog
@@ -119,6 +122,8 @@ class NetpcAgent(Participant):
         self.mission = parse_mission(scenario)
         self.frame = OdometryFrame(start_pose(scenario))
         self._check_mission_frame()
+        params = read_params(scenario)
+        self.avoidance = Avoidance(params, scenario) if params.enabled else None
         self.telemetry = TelemetryLog(run_file(run_dir, "telemetry.csv"))
         self._inbox: deque[Envelope] = deque()     # delivered, not reached yet
         self._out: list[Envelope] = []
@@ -196,12 +201,26 @@ class NetpcAgent(Participant):
             raise ValueError(f"in robot {list(self.frame.start)}'s odometry frame, {err}") from None
 
     def _user_command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> None:
-        """A mission step or a live command (world frame): the user's goal is kept for status."""
+        """A mission step or a live command (world frame): the user's goal is kept for
+        status; with avoidance on, what is sent for it is the rule's target."""
         if kind == "trajectory" and not self.frame.identity:
             raise ValueError(TRAJECTORY_OFF_ORIGIN.format(start=list(self.frame.start)))
         if kind == "goal":
             self.goal = tuple(fields[k] for k in GOAL_FIELDS)
+            if self.avoidance is not None:
+                fields = dict(zip(GOAL_FIELDS, self.avoidance.goal(t_ns, self.goal, self._world_pose())))
+        elif kind != "gains" and self.avoidance is not None:
+            self.avoidance.clear()
         self._out.append(self._command(t_ns, kind, fields))
+
+    def _world_pose(self) -> tuple[float, float, float]:
+        odo = self.latest["odometry"]
+        return self.frame.start if odo is None else tuple(odo[k] for k in GOAL_FIELDS)
+
+    def _steer(self, t_ns: int, target: tuple[float, float, float] | None) -> None:
+        """The avoidance's new target, if any, sent as a goal."""
+        if target is not None:
+            self._out.append(self._command(t_ns, "goal", dict(zip(GOAL_FIELDS, target))))
 
     def _command(self, t_ns: int, kind: str, fields: dict[str, Any]) -> Envelope:
         """Every message the agent sends, world frame in, odometry frame out."""
@@ -229,6 +248,10 @@ class NetpcAgent(Participant):
         self.last_seen_ns["psoc" if kind != "mbed_heartbeat" else "mbed"] = env.t_ns
         if kind == "odometry":
             self.telemetry.odometry(env.t_ns, msg)
+            if self.avoidance is not None:
+                self._steer(env.t_ns, self.avoidance.odometry(env.t_ns, self._world_pose()))
+        elif kind == "ranges" and self.avoidance is not None:
+            self._steer(env.t_ns, self.avoidance.ranges(env.t_ns, msg["raw"]))
         elif kind == "wheel_speeds":
             self.telemetry.wheels = tuple(msg["wheel_radps"])
         elif kind == "task_stats":
@@ -262,6 +285,7 @@ class NetpcAgent(Participant):
             "compass_accel": None if latest["compass_accel"] is None else
             {k: latest["compass_accel"][k] for k in ("bearing_deg", "accel_g", "compass_ok")},
             "psoc_task_stats": {TASK_NAMES.get(i, str(i)): v for i, v in sorted(stats.items())},
+            "avoidance": None if self.avoidance is None else self.avoidance.status(),
         }
 
     def close(self) -> None:
