@@ -17,7 +17,7 @@ from typing import Any
 
 import msgpack
 
-from network import keys, roles, runs
+from network import fleet, keys, runs
 from network.errors import UserError
 from network.rounding import rounded
 from network.run_client import QUERY_TIMEOUT_S, alive_roles, ask, connect
@@ -30,10 +30,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("y", help="metres")
     g.add_argument("theta", help="radians")
     g.add_argument("--run-dir", type=Path, default=None)
+    g.add_argument("--robot", type=int, default=1, metavar="K", help="which robot of a fleet (default 1)")
     g.set_defaults(func=run_goal)
     s = subparsers.add_parser("status", help="pose, node health and bus load of the live run")
     s.add_argument("--json", action="store_true", help="one JSON object")
     s.add_argument("--run-dir", type=Path, default=None)
+    s.add_argument("--robot", type=int, default=None, metavar="K",
+                   help="robot K of a fleet in detail (default: robot 1, and one line for every robot)")
     s.set_defaults(func=run_status)
 
 
@@ -49,18 +52,33 @@ def run_goal(args: argparse.Namespace) -> int:
     goal = validate_goal(parse_number(args.x, "x", "m"), parse_number(args.y, "y", "m"),
                          parse_number(args.theta, "theta", "rad"))
     info = runs.find_live_run(args.run_dir)
+    robot = checked_robot(info, args.robot)
     with connect(info) as session:
-        answer = send_goal(session, info, goal)
-    print(f"goal x={goal[0]:g} m, y={goal[1]:g} m, theta={goal[2]:g} rad sent by the NetPC node "
+        answer = send_goal(session, info, goal, robot)
+    whose = "the NetPC node" if robot_count(info) == 1 else f"robot {robot}'s NetPC node"
+    print(f"goal x={goal[0]:g} m, y={goal[1]:g} m, theta={goal[2]:g} rad sent by {whose} "
           f"at t={answer['t_virtual_ns'] / 1e9:.3f} s (run {info.run_id})")
     return 0
 
 
-def send_goal(session: Any, info: runs.RunInfo, goal: tuple[float, float, float]) -> dict[str, Any]:
-    """A validated goal to the NetPC node, which sends it down the real path; its answer
-    (``t_virtual_ns``: the instant it took effect), or a UserError saying why not."""
+def robot_count(info: runs.RunInfo) -> int:
+    robots = info.data.get("robots", 1)
+    return robots if isinstance(robots, int) and not isinstance(robots, bool) and robots >= 1 else 1
+
+
+def checked_robot(info: runs.RunInfo, robot: int | None) -> int:
+    n = robot_count(info)
+    if robot is not None and not 1 <= robot <= n:
+        raise UserError(f"--robot {robot}: run {info.run_id} has " +
+                        ("one robot (1)" if n == 1 else f"robots 1..{n}"))
+    return 1 if robot is None else robot
+
+
+def send_goal(session: Any, info: runs.RunInfo, goal: tuple[float, float, float], robot: int = 1) -> dict[str, Any]:
+    """A validated goal to robot ``robot``'s NetPC node, which sends it down the real path; its
+    answer (``t_virtual_ns``: the instant it took effect), or a UserError saying why not."""
     request = {"cmd": "goal", "x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
-    replies = ask(session, keys.external_input(info.key_prefix, "netpc"), msgpack.packb(request))
+    replies = ask(session, keys.external_input(info.key_prefix, fleet.role("netpc", robot)), msgpack.packb(request))
     if not replies:
         raise UserError(f"run {info.run_id}: the NetPC node did not answer within {QUERY_TIMEOUT_S:.0f} s")
     answer = next(iter(replies.values()))
@@ -69,35 +87,61 @@ def send_goal(session: Any, info: runs.RunInfo, goal: tuple[float, float, float]
     return answer
 
 
-def collect_status(info: runs.RunInfo) -> dict[str, Any]:
+def collect_status(info: runs.RunInfo, robot: int | None = None) -> dict[str, Any]:
     with connect(info) as session:
-        return gather_status(session, info)
+        return gather_status(session, info, robot)
 
 
-def gather_status(session: Any, info: runs.RunInfo) -> dict[str, Any]:
+def gather_status(session: Any, info: runs.RunInfo, robot: int | None = None) -> dict[str, Any]:
     """One round of status queries on an open session: what ``axebot status`` shows."""
     alive = alive_roles(session, keys.alive(info.key_prefix, "*"))
     reports = {key.split("/")[-2]: value for key, value in ask(session, keys.status(info.key_prefix)).items()}
-    return assemble_status(info, alive, reports)
+    return assemble_status(info, alive, reports, robot)
 
 
-def assemble_status(info: runs.RunInfo, alive: set[str], reports: dict[str, Any]) -> dict[str, Any]:
+def assemble_status(info: runs.RunInfo, alive: set[str], reports: dict[str, Any],
+                    robot: int | None = None) -> dict[str, Any]:
+    """Robot ``robot``'s view (default 1) with the hub and plant; a fleet's status without a
+    robot named also has one entry per robot under ``robots``."""
+    n = robot_count(info)
+    k = checked_robot(info, robot)
     hub = reports.get("hub", {})
-    plant = reports.get("plant", {})
-    netpc = reports.get("netpc", {})
-    return rounded({
+    roles = ("hub", *fleet.nodes(n)) if robot is None else ("hub", "plant", *(fleet.role(name, k) for name in
+                                                                              fleet.ROBOT_NODES))
+    status = {
         "run_id": info.run_id,
         "run_dir": str(info.run_dir),
         "scenario": info.data.get("scenario"),
         "t_virtual_s": hub.get("t_virtual_s"),
-        "ground_truth": _pose(plant.get("ground_truth")),
-        "odometry": _pose(netpc.get("odometry")),
-        "goal": netpc.get("goal"),
-        "can": hub.get("can"),
-        "socketcand": hub.get("socketcand"),
-        "uart_pty": info.data.get("uart_pty"),
-        "nodes": {role: {"alive": role in alive, **reports.get(role, {})} for role in roles.ALL},
-    })
+        **{key: value for key, value in _robot_view(reports, n, k).items() if key != "mode"},
+        "socketcand": hub.get("socketcand") if k == 1 else _of_robot(hub, k).get("socketcand"),
+        "uart_pty": info.data.get("uart_pty") if k == 1 else None,
+        "nodes": {role: {"alive": role in alive, **reports.get(role, {})} for role in roles},
+    }
+    if n > 1:
+        status["robot"] = k
+        if robot is None:
+            status["robots"] = [{"robot": j, **{key: value for key, value in _robot_view(reports, n, j).items()
+                                                if key != "can"}} for j in range(1, n + 1)]
+    return rounded(status)
+
+
+def _robot_view(reports: dict[str, Any], n: int, k: int) -> dict[str, Any]:
+    """Robot ``k``'s pose (ground truth from the plant, odometry from its NetPC), goal, mode and bus."""
+    plant = reports.get("plant", {})
+    if n > 1:
+        plant = next((r for r in plant.get("robots", []) if isinstance(r, dict) and r.get("robot") == k), {})
+    netpc = reports.get(fleet.role("netpc", k), {})
+    psoc = reports.get(fleet.role("psoc", k), {})
+    hub = reports.get("hub", {})
+    return {"ground_truth": _pose(plant.get("ground_truth")), "odometry": _pose(netpc.get("odometry")),
+            "goal": netpc.get("goal"), "mode": psoc.get("mode"),
+            "can": hub.get("can") if k == 1 else _of_robot(hub, k).get("can")}
+
+
+def _of_robot(hub: dict[str, Any], k: int) -> dict[str, Any]:
+    entry = (hub.get("robots") or {}).get(str(k))
+    return entry if isinstance(entry, dict) else {}
 
 
 def _pose(pose: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -107,7 +151,7 @@ def _pose(pose: dict[str, Any] | None) -> dict[str, Any] | None:
 
 
 def run_status(args: argparse.Namespace) -> int:
-    status = collect_status(runs.find_live_run(args.run_dir))
+    status = collect_status(runs.find_live_run(args.run_dir), args.robot)
     if args.json:
         print(json.dumps(status, sort_keys=True))
     else:
@@ -123,7 +167,8 @@ def _fmt_pose(pose: dict[str, Any] | None) -> str:
 
 def format_status(status: dict[str, Any]) -> str:
     t = status["t_virtual_s"]
-    lines = [f"run {status['run_id']} ({status['scenario']})  t = {'?' if t is None else f'{t:.3f}'} s virtual",
+    whose = f", robot {status['robot']}" if "robot" in status else ""
+    lines = [f"run {status['run_id']} ({status['scenario']}{whose})  t = {'?' if t is None else f'{t:.3f}'} s virtual",
              f"  ground truth  {_fmt_pose(status['ground_truth'])}",
              f"  odometry      {_fmt_pose(status['odometry'])}"]
     if status.get("goal"):
@@ -143,7 +188,10 @@ def format_status(status: dict[str, Any]) -> str:
         for node, entry in sorted((can.get("nodes") or {}).items()):
             if node != "tools":
                 lines.append(f"    {node:<11} {entry['state']}, TEC {entry['tec']}, REC {entry['rec']}")
-    lines += _psoc_lines(status["nodes"].get("psoc", {}))
+    lines += _psoc_lines(status["nodes"].get(fleet.role("psoc", status.get("robot", 1)), {}))
+    for entry in status.get("robots", []):
+        lines.append(f"  robot {entry['robot']:<7} {_fmt_pose(entry['ground_truth'])}  mode {entry.get('mode') or '?'}"
+                     + (f"  goal {_fmt_pose(entry['goal'])}" if entry.get("goal") else ""))
     hub = status["nodes"].get("hub", {})
     if hub.get("lost_nodes"):
         lines.append("  lost nodes    " + ", ".join(

@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 
 from axebot import foxglove_live, hosts
-from network import access, keys, roles, runs, scenario as scenarios, zenoh_config
+from network import access, fleet, keys, runs, scenario as scenarios, zenoh_config
 from network.errors import ConfigError, UserError
 from network.liveliness import AliveRoles
 from network.conductor import run_settings
@@ -54,6 +54,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="stop after this many virtual seconds and print a summary")
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<run-id>")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's [run] seed")
+    p.add_argument("--robots", type=int, default=None, metavar="N",
+                   help=f"a fleet of N robots (1..{fleet.MAX_ROBOTS}) in one arena, each with its own PSoC, mbed "
+                        "and NetPC, CAN bus and Ethernet link (default: the scenario's [fleet] robots, else 1)")
     p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
     p.add_argument("--vcan", metavar="IFACE", default=None,
                    help="optional: mirror the bus onto a kernel SocketCAN interface (e.g. vcan0) in real-time runs")
@@ -117,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration {args.duration}: must be a positive number of virtual seconds")
-    scenario = load_checked_scenario(args.scenario, args.seed)
+    scenario = load_checked_scenario(args.scenario, args.seed, args.robots)
     duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
     if duration is None and speed is None:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
@@ -159,7 +162,8 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
     say = (lambda *a: print(*a, file=sys.stderr)) if json_summary else print
     runs.write_run(run_dir, {"run_id": run_id, "state": "running", "launcher_pid": os.getpid(), "mode": "inline",
                              "router": None, "key_prefix": None, "scenario": scenario.get("name"),
-                             "speed": speed or "max", "duration_s": duration, "socketcand": None, "uart_pty": None})
+                             "speed": speed or "max", "duration_s": duration, "socketcand": None, "uart_pty": None,
+                             "robots": fleet.robot_count(scenario)})
     say(f"axebot: inline run {run_id} ({scenario.get('name')}, speed {'max' if speed is None else speed}, "
         f"{duration:g} s virtual) in {run_dir}")
     stop = threading.Event()
@@ -178,11 +182,15 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
     return 0
 
 
-def load_checked_scenario(name: str, seed: int | None) -> dict[str, Any]:
+def load_checked_scenario(name: str, seed: int | None, robots: int | None = None) -> dict[str, Any]:
     """The merged scenario, refused here with one clear line if any node would refuse it."""
     scenario = scenarios.load(name)
     if seed is not None:
         scenario.setdefault("run", {})["seed"] = seed
+    if robots is not None:
+        if not 1 <= robots <= fleet.MAX_ROBOTS:
+            raise UserError(f"--robots {robots}: a fleet has 1..{fleet.MAX_ROBOTS} robots")
+        scenario = fleet.with_robots(scenario, robots)
     check_scenario_at_the_edge(scenario)
     return scenario
 
@@ -232,6 +240,7 @@ def register_prepare(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--router", required=True, help="tcp/127.0.0.1:<port> the hub will listen on")
     p.add_argument("--socketcand-port", type=int, required=True)
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="a fleet of N robots")
     hosts.add_arguments(p, relay=True)
     p.set_defaults(func=run_prepare)
 
@@ -241,7 +250,7 @@ def run_prepare(args: argparse.Namespace) -> int:
         raise UserError(f"--router {args.router}: the hub's own endpoint is tcp/127.0.0.1:<port>; "
                         "name the ones for other hosts with --listen tls/ADDR:PORT")
     listen = hosts.checked(args)
-    scenario = load_checked_scenario(args.scenario, args.seed)
+    scenario = load_checked_scenario(args.scenario, args.seed, args.robots)
     run_dir = prepare_run_dir(args.run_dir, scenario)
     hosts.prepare_tls(run_dir, args)
     # no launcher watches a prepared run: it is live while its state says so
@@ -249,7 +258,7 @@ def run_prepare(args: argparse.Namespace) -> int:
                              "router": args.router, "listen": listen, "key_prefix": keys.prefix(args.run_id),
                              "scenario": scenario.get("name"), "speed": None, "duration_s": None,
                              "socketcand": {"host": "127.0.0.1", "port": args.socketcand_port, "channel": "can0"},
-                             "uart_pty": None})
+                             "uart_pty": None, "robots": fleet.robot_count(scenario)})
     print(f"prepared {run_dir} for run {args.run_id}")
     return 0
 
@@ -285,6 +294,7 @@ class Processes:
         self.router = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.socketcand = {"host": "127.0.0.1", "port": free_loopback_port(), "channel": "can0"}
         self.procs: dict[str, subprocess.Popen] = {}
+        self.nodes = fleet.nodes(fleet.robot_count(scenario))   # the hub's participants
         self.lost: set[str] = set()           # nodes that died while the run went on
         self._signal: int | None = None
         self._wake = threading.Event()
@@ -292,8 +302,11 @@ class Processes:
 
     # --- processes -------------------------------------------------------------
     def _command(self, role: str) -> list[str]:
-        cmd = [sys.executable, "-m", ROLE_MODULES[role], "--role", role, "--run-dir", str(self.run_dir),
+        name, robot = fleet.split(role)
+        cmd = [sys.executable, "-m", ROLE_MODULES[name], "--role", name, "--run-dir", str(self.run_dir),
                "--router", self.router, "--key-prefix", self.prefix]
+        if robot > 1:
+            cmd += ["--robot", str(robot)]
         if role == "hub":
             cmd += ["--speed", "max" if self.speed is None else repr(self.speed),
                     "--socketcand-port", str(self.socketcand["port"])]
@@ -367,7 +380,8 @@ class Processes:
         runs.write_run(self.run_dir, {"run_id": self.run_id, "state": "starting", "launcher_pid": os.getpid(),
                                       "router": self.router, "listen": self.listen, "key_prefix": self.prefix,
                                       "scenario": self.scenario.get("name"), "speed": self.speed or "max",
-                                      "duration_s": self.duration, "socketcand": self.socketcand, "uart_pty": None})
+                                      "duration_s": self.duration, "socketcand": self.socketcand, "uart_pty": None,
+                                      "robots": fleet.robot_count(self.scenario)})
         self._spawn("hub")
         if not self._wait_listening():
             if self._signal is not None:
@@ -377,7 +391,7 @@ class Processes:
             watcher = _Watcher(self.router, self.prefix, access.credential(self.run_dir, access.TOOLS))
         except zenoh.ZError as err:
             return self._fail("hub", f"cannot be reached at {self.router} ({err})", say)
-        for role in roles.NODES:
+        for role in self.nodes:
             self._spawn(role)
         failed = self._wait_ready(watcher)
         if self._signal is not None or failed:
@@ -399,6 +413,10 @@ class Processes:
                 f"speed {'max' if self.speed is None else self.speed}"
                 f"{'' if self.duration is None else f', {self.duration:g} s virtual'})")
             say(f"  run directory  {self.run_dir}")
+            robots = fleet.robot_count(self.scenario)
+            if robots > 1:
+                say(f"  fleet          {robots} robots: robot K's nodes are psocK, mbedK, netpcK (robot 1: psoc, "
+                    "mbed, netpc), its files in robotK/; axebot goal/status --robot K")
             say(f"  logs           {self.run_dir / 'logs'}/<role>.log")
             if info.get("socketcand"):
                 sc = info["socketcand"]
@@ -427,7 +445,7 @@ class Processes:
         return False
 
     def _wait_ready(self, watcher: "_Watcher") -> str | None:
-        missing = watcher.wait_for(roles.ALL, READY_TIMEOUT_S, lambda: bool(self._dead()) or self._signal is not None)
+        missing = watcher.wait_for(("hub", *self.nodes), READY_TIMEOUT_S, lambda: bool(self._dead()) or self._signal is not None)
         dead = self._dead()
         if dead:
             return dead[0]
@@ -511,7 +529,7 @@ class Processes:
         self.stop_all()
         runs.update_run(self.run_dir, state="failed")
         print(f"axebot: {role} {why}; stopped the others. Last lines of {role}.log:", file=sys.stderr)
-        if role in roles.ALL:
+        if role in self.procs:
             print(self.log_tail(role), file=sys.stderr)
         return 1
 

@@ -22,6 +22,7 @@ import secrets
 from pathlib import Path
 
 from network.errors import UserError
+from network import fleet
 from network.roles import NODES
 
 TOOLS = "tools"
@@ -30,10 +31,19 @@ CREDENTIALS_DIR = "credentials"
 DICTIONARY_FILE = "router_users.txt"
 
 
+def run_nodes(run_dir: Path) -> tuple[str, ...]:
+    """The participants of the run in ``run_dir``: a fleet's every robot's nodes."""
+    try:
+        scenario = json.loads((Path(run_dir) / "scenario.json").read_text())
+    except (OSError, ValueError):
+        return NODES                      # no scenario yet: the hub refuses such a run anyway
+    return fleet.nodes(fleet.robot_count(scenario))
+
+
 def create(run_dir: Path) -> None:
     """New credentials for a run: one per role and one for tools, never reused."""
     folder = private_folder(run_dir / CREDENTIALS_DIR)
-    users = {name: secrets.token_urlsafe(24) for name in (*NODES, TOOLS, RELAY)}
+    users = {name: secrets.token_urlsafe(24) for name in (*run_nodes(run_dir), TOOLS, RELAY)}
     for name, password in users.items():
         write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password}) + "\n")
     write_private(folder / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in users.items()))
@@ -63,10 +73,10 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) ->
     return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
 
 
-def acl(prefix: str) -> dict:
-    """The router's access-control list for the run under ``prefix``."""
+def acl(prefix: str, nodes: tuple[str, ...] = NODES) -> dict:
+    """The router's access-control list for the run under ``prefix`` with these participants."""
     rules, policies = [], []
-    for role in NODES:
+    for role in nodes:
         mine = [
             _rule(f"{role}-answers", "ingress", ["put"], [f"{prefix}/{role}/done"]),
             _rule(f"{role}-declares", "ingress", ["declare_subscriber"], [f"{prefix}/{role}/grant"]),
@@ -82,7 +92,8 @@ def acl(prefix: str) -> dict:
         ]
         rules += mine
         policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in mine], "subjects": [role]})
-    asks = [f"{prefix}/*/status", f"{prefix}/netpc/input", f"{prefix}/hub/can/fault", f"{prefix}/hub/hold"]
+    inputs = [f"{prefix}/{role}/input" for role in nodes if fleet.split(role)[0] == "netpc"]
+    asks = [f"{prefix}/*/status", *inputs, f"{prefix}/hub/can/fault", f"{prefix}/hub/hold"]
     tools = [
         _rule("tools-ask", "ingress", ["query"], asks),
         _rule("tools-hear", "egress", ["reply", "declare_queryable"], asks),
@@ -94,7 +105,7 @@ def acl(prefix: str) -> dict:
     # a relay's link carries every node and tool behind it; the relay's own copy of this
     # list holds each of those to its part
     policies.append({"id": "relay-policy", "rules": [r["id"] for r in rules], "subjects": [RELAY]})
-    subjects = [{"id": name, "usernames": [name]} for name in (*NODES, TOOLS, RELAY)]
+    subjects = [{"id": name, "usernames": [name]} for name in (*nodes, TOOLS, RELAY)]
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 
@@ -103,12 +114,12 @@ ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryab
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
 
 
-def relay_acl(prefix: str, hub_common_name: str) -> dict:
+def relay_acl(prefix: str, hub_common_name: str, nodes: tuple[str, ...] = NODES) -> dict:
     """A relay's list: the run's own for the nodes and tools behind it, and the run's keys
     both ways on its link to the hub. That link is known by the hub's TLS certificate
     (its common name, checked against the run's authority): Zenoh's user/password
     authenticates only the side that connects, here the relay itself."""
-    rules = acl(prefix)
+    rules = acl(prefix, nodes)
     hub = {"id": "hub-link", "permission": "allow", "flows": ["ingress", "egress"], "messages": ALL_MESSAGES,
            "key_exprs": [f"{prefix}/**"]}
     rules["rules"] = [*rules["rules"], hub]

@@ -24,7 +24,7 @@ from typing import Any
 import msgpack
 import zenoh
 
-from network import access, keys, runs, tls, zenoh_config
+from network import access, fleet, keys, runs, tls, zenoh_config
 from network.errors import UserError
 from network.liveliness import AliveRoles
 from network.can.recorder import BusRecorder
@@ -34,8 +34,8 @@ from network.conductor import Conductor, ConductorConfig, Pacer, ParticipantFail
 from network.inputs_log import InputsLog
 from network.media import Media
 from network.node_process import answer_status
+from network.participant import run_file
 from network.process import base_arguments, open_session, read_scenario, resolve_endpoints, setup_logging, stop_event
-from network.roles import NODES
 from network.rounding import rounded
 from network.window import Done, Envelope, Grant, ProtocolError, decode_done, encode_grant
 
@@ -138,24 +138,33 @@ class Hub:
         self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
         # what the hub opens is closed in reverse order, also when a later step fails
         self._resources = ExitStack()
+        robots = range(1, self.media.robots + 1)
         try:
-            self.recorder = BusRecorder(self.run_dir / "can.log", epoch_s=settings["epoch_s"])
-            self._resources.callback(self.recorder.close)
+            self.recorders = []
+            self.socketcands = []
+            for k in robots:
+                recorder = BusRecorder(run_file(fleet.robot_dir(self.run_dir, k), "can.log"),
+                                       epoch_s=settings["epoch_s"])
+                self._resources.callback(recorder.close)
+                self.recorders.append(recorder)
+                # the launcher chose robot 1's port and wrote it into run.json, so tools find it there;
+                # a fleet's other robots' buses are on free ports the hub's status names
+                server = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port if k == 1 else 0,
+                                          channel="can0", epoch_s=settings["epoch_s"],
+                                          named_by_user=args.socketcand_host != "127.0.0.1")
+                server.start()
+                self._resources.callback(server.close)
+                self.socketcands.append(server)
+            self.recorder, self.socketcand = self.recorders[0], self.socketcands[0]
             self.inputs = InputsLog(self.run_dir)
             self._resources.callback(self.inputs.close)
-            # the launcher chose the port and wrote it into run.json, so tools find it there
-            self.socketcand = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port, channel="can0",
-                                               epoch_s=settings["epoch_s"],
-                                               named_by_user=args.socketcand_host != "127.0.0.1")
-            self.socketcand.start()
-            self._resources.callback(self.socketcand.close)
             self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
             if self.vcan is not None:
                 self._resources.callback(self.vcan.close)
         except BaseException:
             self._resources.close()
             raise
-        self.transport = ZenohTransport(session, self.prefix, NODES, self.log)
+        self.transport = ZenohTransport(session, self.prefix, fleet.nodes(self.media.robots), self.log)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns, settings["on_node_loss"]),
                                    Pacer(args.speed, self.log.warning))
@@ -164,30 +173,34 @@ class Hub:
         self.conductor.on_reply = self._reply
         self._faults: queue.Queue[zenoh.Query] = queue.Queue()
         self._status_queries: queue.Queue[zenoh.Query] = queue.Queue()
-        self._inputs: queue.Queue[zenoh.Query] = queue.Queue()
+        self._inputs: queue.Queue[tuple[str, zenoh.Query]] = queue.Queue()
         self._waiting_inputs: dict[int, zenoh.Query] = {}
         self._input_ids = 0
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
-        # a CLI goal for the NetPC enters through the time master, which gives it its instant
-        session.declare_queryable(keys.external_input(self.prefix, "netpc"), self._inputs.put)
+        # a CLI goal for a NetPC enters through the time master, which gives it its instant
+        for k in robots:
+            netpc = fleet.role("netpc", k)
+            session.declare_queryable(keys.external_input(self.prefix, netpc),
+                                      lambda query, netpc=netpc: self._inputs.put((netpc, query)))
         # a held run (the Python API's Network) waits at each instant its client names
         self._holds: queue.Queue[zenoh.Query] = queue.Queue()
         if args.hold:
             self.conductor.pause_ns = 0
             session.declare_queryable(keys.hold(self.prefix), self._holds.put)
 
-    def _on_can_frame(self, msg: Any, sender: str) -> None:
-        self.recorder.record(msg)
-        self.socketcand.broadcast(msg)
-        if self.vcan is not None and sender != "tools":
+    def _on_can_frame(self, msg: Any, sender: str, robot: int) -> None:
+        self.recorders[robot - 1].record(msg)
+        self.socketcands[robot - 1].broadcast(msg)
+        if self.vcan is not None and sender != "tools" and robot == 1:
             self.vcan.mirror(msg)
 
     def _admit_external(self, t_ns: int) -> None:
         """Tool frames, fault requests, CLI inputs and status queries are handled between
         rounds, never on Zenoh's thread, at the commit horizon ``t_ns``."""
         answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
-        self.media.submit_tool_frames(t_ns, self.socketcand.drain_tool_frames())
+        for k, server in enumerate(self.socketcands, 1):
+            self.media.submit_tool_frames(t_ns, server.drain_tool_frames(), robot=k)
         if self.vcan is not None:
             self.media.submit_tool_frames(t_ns, self.vcan.drain())
         self._admit_inputs(t_ns)
@@ -199,9 +212,12 @@ class Hub:
             try:
                 request = msgpack.unpackb(query.payload.to_bytes())
                 kind = request.pop("kind")
-                at_ns, params = self.media.can.inject(kind, **request)
-                self.inputs.fault(at_ns, kind, params)
-                answer = {"ok": True, "t_virtual_ns": at_ns, "kind": kind}
+                robot = request.pop("robot", 1)
+                if isinstance(robot, bool) or robot not in range(1, self.media.robots + 1):
+                    raise ValueError(f"robot {robot!r}: this run has robots 1..{self.media.robots}")
+                at_ns, params = self.media.buses[robot - 1].inject(kind, **request)
+                self.inputs.fault(at_ns, kind, params, robot)
+                answer = {"ok": True, "t_virtual_ns": at_ns, "kind": kind, "robot": robot}
                 self.log.info("fault injected at t=%d ns: %s %s", at_ns, kind, request)
             except Exception as err:  # a bad request is answered, never fatal
                 answer = {"ok": False, "error": f"{type(err).__name__}: {err}"}
@@ -211,7 +227,7 @@ class Hub:
     def _admit_inputs(self, t_ns: int) -> None:
         while True:
             try:
-                query = self._inputs.get_nowait()
+                netpc, query = self._inputs.get_nowait()
             except queue.Empty:
                 return
             try:
@@ -222,7 +238,7 @@ class Hub:
                 continue
             self._input_ids += 1
             self._waiting_inputs[self._input_ids] = query
-            self.media.submit_input(t_ns, "netpc", self._input_ids, request)
+            self.media.submit_input(t_ns, netpc, self._input_ids, request)
 
     def _node_lost(self, role: str, t_ns: int, reason: str) -> None:
         """A hardware fault of ``role``: said in the log and in failure.json at once."""
@@ -239,13 +255,16 @@ class Hub:
             self.log.warning("t=%d ns: %s answered an input nobody asked for", env.t_ns, role)
             return
         if isinstance(answer, dict) and answer.get("ok") and answer.get("cmd") in answer:
-            self.inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]])
+            self.inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]], fleet.split(role)[1])
         query.reply(query.key_expr, json.dumps(answer))
         query.drop()
 
     def status(self) -> dict[str, Any]:
         c = self.conductor
-        return {**c.status(),
+        out = c.status()
+        for k, server in enumerate(self.socketcands[1:], 2):
+            out["robots"][str(k)]["socketcand"] = {"host": server.host, "port": server.port, "channel": "can0"}
+        return {**out, "robots_in_fleet": self.media.robots,
                 "socketcand": {"host": self.socketcand.host, "port": self.socketcand.port, "channel": "can0"},
                 "malformed_dones": self.transport.malformed,
                 "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
@@ -373,7 +392,7 @@ def hub_config(args: Any) -> zenoh.Config:
         listen = runs.read_run(args.run_dir).data.get("listen") or []
         args.listen = [e for e in listen if isinstance(e, str)]
     server = tls.server_files(args.run_dir, "hub") if any(map(zenoh_config.is_tls, args.listen)) else None
-    return zenoh_config.router_config(args.router, access.dictionary_file(args.run_dir), access.acl(args.key_prefix),
+    return zenoh_config.router_config(args.router, access.dictionary_file(args.run_dir), access.acl(args.key_prefix, access.run_nodes(args.run_dir)),
                                       listen=args.listen, server_tls=server)
 
 

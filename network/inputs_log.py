@@ -5,6 +5,9 @@ One JSON object per line, in the order they took effect::
     {"t_ns": 1200000000, "cmd": "goal", "goal": [1.0, 2.0, 0.5]}
     {"t_ns": 2500000000, "cmd": "trajectory", "trajectory": {"radius_m": 2.0, ...}}
     {"t_ns": 3000000000, "cmd": "fault", "fault": {"kind": "unplug", "node": "mbed"}}
+    {"t_ns": 3500000000, "cmd": "goal", "goal": [0.0, 0.0, 0.0], "robot": 2}
+
+A fleet's robot K >= 2 is named by ``robot``; a line without it is robot 1's.
 
 A command (goal, trajectory, stop, gains) is in the form of a ``[[mission]]`` step and is
 logged once the NetPC accepted it; a CAN fault once the bus took it. The hub writes the
@@ -26,12 +29,12 @@ class InputsLog:
     def __init__(self, run_dir: Path) -> None:
         self._file = open(run_dir / INPUTS_FILE, "w")
 
-    def command(self, t_ns: int, kind: str, value: Any) -> None:
-        self._write({"t_ns": t_ns, "cmd": kind, kind: value})
+    def command(self, t_ns: int, kind: str, value: Any, robot: int = 1) -> None:
+        self._write({"t_ns": t_ns, "cmd": kind, kind: value, **_robot(robot)})
 
-    def fault(self, t_ns: int, kind: str, params: dict[str, Any]) -> None:
+    def fault(self, t_ns: int, kind: str, params: dict[str, Any], robot: int = 1) -> None:
         shown = {k: v.hex() if isinstance(v, (bytes, bytearray)) else v for k, v in params.items()}
-        self._write({"t_ns": t_ns, "cmd": "fault", "fault": {"kind": kind, **shown}})
+        self._write({"t_ns": t_ns, "cmd": "fault", "fault": {"kind": kind, **shown}, **_robot(robot)})
 
     def _write(self, line: dict[str, Any]) -> None:
         # flushed per line: a kill -9 of the hub must not lose an input already answered
@@ -42,14 +45,20 @@ class InputsLog:
         self._file.close()
 
 
+def _robot(robot: int) -> dict[str, int]:
+    """A fleet's robot K >= 2 is named on its lines; robot 1 (and a lone robot) is not."""
+    return {} if robot == 1 else {"robot": robot}
+
+
 def as_scenario_steps(inputs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Logged inputs as ``[[mission]]`` steps and ``[can.faults] injected`` entries."""
     mission, faults = [], []
     for line in inputs:
+        robot = _robot(line.get("robot", 1))
         if line["cmd"] == "fault":
-            faults.append({"at_ns": line["t_ns"], **line["fault"]})
+            faults.append({"at_ns": line["t_ns"], **line["fault"], **robot})
         else:
-            mission.append({"at_s": line["t_ns"] / 1e9, line["cmd"]: line[line["cmd"]]})
+            mission.append({"at_s": line["t_ns"] / 1e9, line["cmd"]: line[line["cmd"]], **robot})
     return mission, faults
 
 
@@ -89,4 +98,7 @@ def _input_line(path: Path, number: int, line: str) -> dict[str, Any]:
         raise UserError(f"{where}: goal must be [x_m, y_m, theta_rad] (three numbers)")
     if cmd == "fault" and not (isinstance(step["fault"], dict) and isinstance(step["fault"].get("kind"), str)):
         raise UserError(f"{where}: fault must be an object with its kind and parameters")
-    return {"t_ns": t_ns, "cmd": cmd, cmd: step[cmd]}
+    robot = step.get("robot", 1)
+    if isinstance(robot, bool) or not isinstance(robot, int) or robot < 1:
+        raise UserError(f"{where}: robot must be a positive integer (a fleet's robot)")
+    return {"t_ns": t_ns, "cmd": cmd, cmd: step[cmd], **_robot(robot)}

@@ -59,7 +59,8 @@ class Media:
         self.buses: list[CanMedium] = []
         self.links: list[EthernetLink] = []
         for k in range(self.robots):
-            bus = CanMedium(bitrate=bitrate, seed=seed + ROBOT_SEED_STRIDE * k, faults=can_cfg.get("faults"))
+            bus = CanMedium(bitrate=bitrate, seed=seed + ROBOT_SEED_STRIDE * k,
+                            faults=_faults_of(can_cfg.get("faults"), k + 1))
             for node in CAN_NODES + ("tools",):
                 bus.attach(node, tx_order=tx_order.get(node, "priority"), tx_buffers=tx_buffers.get(node, 3),
                            listen_only=(node == "tools"))
@@ -221,6 +222,16 @@ class Media:
             return
         heapq.heappush(self._queues.setdefault(dst, []), (t_ns, _KIND_ORDER[env.kind], self._seq, env))
         self._seq += 1
+
+
+def _faults_of(faults: Any, robot: int) -> Any:
+    """``[can.faults]`` for robot ``robot``'s bus: the rates for every bus, the injected
+    faults only where their ``robot`` (default 1) says."""
+    if not isinstance(faults, dict) or not isinstance(faults.get("injected"), list):
+        return faults
+    mine = [{k: v for k, v in entry.items() if k != "robot"} for entry in faults["injected"]
+            if not isinstance(entry, dict) or entry.get("robot", 1) == robot]
+    return {**faults, "injected": mine}
 
 
 def _pin_change(payload: Any) -> bool:

@@ -21,7 +21,7 @@ from typing import Callable
 
 import zenoh
 
-from network import keys
+from network import fleet, keys
 from network.errors import UserError
 from network.host import ParticipantHost
 from network.malformed import MalformedCount
@@ -37,6 +37,9 @@ POLL_S = 0.05
 def main(role: str, description: str, factory: Callable[..., Participant],
          argv: list[str] | None = None) -> int:
     args = base_arguments(role, description).parse_args(argv)
+    name = role                     # psoc, mbed or netpc within its robot; psoc2 is robot 2's
+    if name in fleet.ROBOT_NODES:
+        role = fleet.role(name, args.robot)
     log = setup_logging(role)
     try:
         resolve_endpoints(args)
@@ -45,7 +48,14 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         return 2
     stopping = stop_event()
     scenario = read_scenario(args.run_dir)
-    participant = factory(scenario=scenario, run_dir=args.run_dir)
+    if name in fleet.ROBOT_NODES:
+        robots = fleet.robot_count(scenario)
+        if not 1 <= args.robot <= robots:
+            log.error("--robot %d: this run's fleet has robots 1..%d", args.robot, robots)
+            return 2
+        participant = fleet.build_node(factory, name, scenario, args.run_dir, args.robot)
+    else:
+        participant = factory(scenario=scenario, run_dir=args.run_dir)
     host = ParticipantHost(participant)
     grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     status_queries: queue.Queue[zenoh.Query] = queue.Queue()

@@ -14,7 +14,7 @@ from typing import Any
 
 import zenoh
 
-from network import access, runs, tls, zenoh_config
+from network import access, fleet, runs, tls, zenoh_config
 from network.errors import UserError
 
 # where a node on another host finds its router when no --router is given
@@ -30,6 +30,9 @@ def base_arguments(role: str, description: str) -> argparse.ArgumentParser:
                         help=f"the router's endpoint: tcp/127.0.0.1:<port> on the hub's host, tls/ADDR:PORT from "
                              f"another (default: ${ROUTER_ENV}, else the run.json router)")
     parser.add_argument("--key-prefix", default=None, help="axebot/<run-id> (default: from run.json)")
+    if role in fleet.ROBOT_NODES:
+        parser.add_argument("--robot", type=int, default=1, metavar="K",
+                            help="which robot of a fleet this node belongs to (default 1)")
     return parser
 
 
