@@ -27,7 +27,7 @@ from typing import Any
 
 import msgpack
 
-from network import keys, runs, scenario as scenarios
+from network import fleet, keys, runs, scenario as scenarios
 from network.errors import ConfigError, UserError
 from network.inputs_log import InputsLog
 from network.window import Envelope
@@ -70,24 +70,33 @@ def _command(kind: str, value: Any) -> dict[str, Any]:
 
 
 class _Commands:
-    """What both kinds of run share: commands for the NetPC, the summary, the context manager."""
+    """What both kinds of run share: commands for a NetPC, the summary, the context manager.
+    ``robot`` names a fleet's robot (default 1, the only one of a one-robot run)."""
 
     run_dir: Path
+    scenario: dict[str, Any]
 
-    def goal(self, x_m: float, y_m: float, theta_rad: float) -> None:
-        """Point stabilisation to (x, y, θ): sent from the NetPC at the current instant."""
-        self._send(_command("goal", [x_m, y_m, theta_rad]))
+    def goal(self, x_m: float, y_m: float, theta_rad: float, robot: int = 1) -> None:
+        """Point stabilisation to (x, y, θ) in the world frame: sent from the NetPC at the current instant."""
+        self._send(_command("goal", [x_m, y_m, theta_rad]), self._robot(robot))
 
-    def trajectory(self, radius_m: float, omega_radps: float, theta_rad: float = 0.0) -> None:
+    def trajectory(self, radius_m: float, omega_radps: float, theta_rad: float = 0.0, robot: int = 1) -> None:
         """The paper's §6.2 circle of ``radius_m`` at ``omega_radps``, heading ``theta_rad``."""
         self._send(_command("trajectory", {"radius_m": radius_m, "omega_radps": omega_radps,
-                                           "theta_rad": theta_rad}))
+                                           "theta_rad": theta_rad}), self._robot(robot))
 
-    def stop(self) -> None:
-        self._send(_command("stop", True))
+    def stop(self, robot: int = 1) -> None:
+        self._send(_command("stop", True), self._robot(robot))
 
-    def gains(self, kp: float, ki: float, wheel_kp: float, wheel_ki: float) -> None:
-        self._send(_command("gains", {"kp": kp, "ki": ki, "wheel_kp": wheel_kp, "wheel_ki": wheel_ki}))
+    def gains(self, kp: float, ki: float, wheel_kp: float, wheel_ki: float, robot: int = 1) -> None:
+        self._send(_command("gains", {"kp": kp, "ki": ki, "wheel_kp": wheel_kp, "wheel_ki": wheel_ki}),
+                   self._robot(robot))
+
+    def _robot(self, robot: int) -> int:
+        n = fleet.robot_count(self.scenario)
+        if isinstance(robot, bool) or not isinstance(robot, int) or not 1 <= robot <= n:
+            raise UserError(f"robot={robot!r}: this run has " + ("one robot (1)" if n == 1 else f"robots 1..{n}"))
+        return robot
 
     def summary(self) -> dict[str, Any]:
         """The run's summary (errors, task response times, the paper's claims), without plots.
@@ -96,7 +105,7 @@ class _Commands:
         from axebot.report import summarise
         return summarise(self.run_dir, plot=False)
 
-    def _send(self, request: dict[str, Any]) -> None:
+    def _send(self, request: dict[str, Any], robot: int) -> None:
         raise NotImplementedError
 
     def __enter__(self):
@@ -129,7 +138,8 @@ class Simulation(_Commands):
         self._inline = InlineRun(self.scenario, self.run_dir, duration_s, speed)
         runs.write_run(self.run_dir, {"run_id": self.run_id, "state": "running", "mode": "inline",
                                       "router": None, "key_prefix": None, "scenario": self.scenario.get("name"),
-                                      "speed": speed or "max", "duration_s": duration_s})
+                                      "speed": speed or "max", "duration_s": duration_s,
+                                      "robots": fleet.robot_count(self.scenario)})
         self._inputs = InputsLog(self.run_dir)
         self._ids = 0
         self.replies: list[dict[str, Any]] = []
@@ -138,7 +148,7 @@ class Simulation(_Commands):
 
     @property
     def participants(self) -> dict[str, Any]:
-        """Each role's model (``plant``, ``psoc``, ``mbed``, ``netpc``), to inspect."""
+        """Each role's model (``plant``, ``psoc``, ``mbed``, ``netpc``; a fleet's ``psoc2`` ...), to inspect."""
         return self._inline.participants
 
     @property
@@ -173,35 +183,38 @@ class Simulation(_Commands):
             conductor.pacer.pause()
         return True
 
-    def fault(self, kind: str, **params: Any) -> int:
-        """A CAN fault (``unplug``, ``plug``, ``bit_error_rate``, ``babbling`` ...), applied at
-        the bus's current instant; returns that instant in ns."""
+    def fault(self, kind: str, robot: int = 1, **params: Any) -> int:
+        """A CAN fault (``unplug``, ``plug``, ``bit_error_rate``, ``babbling`` ...) on robot
+        ``robot``'s bus, applied at the bus's current instant; returns that instant in ns."""
         self._open()
+        robot = self._robot(robot)
         try:
-            at_ns, checked = self._inline.media.can.inject(kind, **params)
+            at_ns, checked = self._inline.media.buses[robot - 1].inject(kind, **params)
         except ConfigError as err:
             raise UserError(str(err)) from None
-        self._inputs.fault(at_ns, kind, checked)
+        self._inputs.fault(at_ns, kind, checked, robot)
         return at_ns
 
-    def _send(self, request: dict[str, Any]) -> None:
+    def _send(self, request: dict[str, Any], robot: int) -> None:
         self._open()
         self._ids += 1
-        self._inline.media.submit_input(self._inline.conductor.commit_ns(), "netpc", self._ids, request)
+        self._inline.media.submit_input(self._inline.conductor.commit_ns(), fleet.role("netpc", robot), self._ids,
+                                        request)
 
     def _on_reply(self, role: str, env: Envelope) -> None:
         _, answer = env.payload
         self.replies.append(answer)
         if answer.get("ok"):
-            self._inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]])
+            self._inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]], fleet.split(role)[1])
 
-    def status(self) -> dict[str, Any]:
-        """What ``axebot status --json`` shows of a distributed run, from the models here."""
+    def status(self, robot: int | None = None) -> dict[str, Any]:
+        """What ``axebot status --json [--robot K]`` shows of a distributed run, from the models here."""
         from axebot.client import assemble_status
         reports = {role: p.status() for role, p in self.participants.items()}
         reports["hub"] = self._inline.conductor.status()
-        info = runs.RunInfo(self.run_dir, {"run_id": self.run_id, "scenario": self.scenario.get("name")})
-        return assemble_status(info, set() if self._closed else set(reports), reports)
+        info = runs.RunInfo(self.run_dir, {"run_id": self.run_id, "scenario": self.scenario.get("name"),
+                                           "robots": fleet.robot_count(self.scenario)})
+        return assemble_status(info, set() if self._closed else set(reports), reports, robot)
 
     def close(self) -> None:
         """End the run where it is: every file closed, ``hub_stats.json`` and ``run.mcap`` written."""
@@ -282,20 +295,21 @@ class Network(_Commands):
     def step(self) -> bool:
         raise UserError("a distributed Network runs in windows the hub plans; use run(until_s)")
 
-    def fault(self, kind: str, **params: Any) -> int:
+    def fault(self, kind: str, robot: int = 1, **params: Any) -> int:
         self._open()
-        answer = self._ask(keys.can_fault(self._info.key_prefix), {"kind": kind, **params})
+        answer = self._ask(keys.can_fault(self._info.key_prefix), {"kind": kind, "robot": self._robot(robot),
+                                                                   **params})
         return answer["t_virtual_ns"]
 
-    def _send(self, request: dict[str, Any]) -> None:
+    def _send(self, request: dict[str, Any], robot: int) -> None:
         self._open()
         # the NetPC answers once the run moves on from the hold: the query is not awaited
-        self._session.get(keys.external_input(self._info.key_prefix, "netpc"), payload=msgpack.packb(request),
-                          handler=lambda reply: None)
+        self._session.get(keys.external_input(self._info.key_prefix, fleet.role("netpc", robot)),
+                          payload=msgpack.packb(request), handler=lambda reply: None)
 
-    def status(self) -> dict[str, Any]:
+    def status(self, robot: int | None = None) -> dict[str, Any]:
         from axebot.client import collect_status
-        return collect_status(self._info)
+        return collect_status(self._info, robot)
 
     def close(self) -> None:
         """Let the run end where it is held: the hub stops every node at one instant."""
