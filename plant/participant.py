@@ -14,16 +14,22 @@ The plant never sends by itself. Every signal names its robot k (1-based):
 
 Anything else is counted and dropped. Each robot's ground truth is written to
 ``ground_truth.csv`` in its own directory (``network.fleet.robot_dir``) every ``SAMPLE_NS``.
+A fleet's plant also writes ``fleet.json`` at the top of the run directory when it
+closes: each robot's ``robot_contacts``, the robot–robot contact resolutions it took part
+in (``World.robot_contacts``), which the 10 ms ground truth cannot give: a touch may
+start and end between two of its rows.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 from typing import Any
 
 from network.fleet import robot_dir
 from network.participant import Participant, RecordFile, run_file
+from network.rounding import rounded
 from network.scenario import section
 from network.window import SIGNAL, Envelope, Step
 from plant.model import Plant
@@ -34,6 +40,7 @@ TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "u_mps", "v_mps", "omega_rad
                  "wheel1_radps", "wheel2_radps", "wheel3_radps")
 PIN_SIGNALS = ("bridge", "gp2d02_start", "cmps03_write")
 SAMPLE = "sample"
+FLEET_FILE = "fleet.json"
 
 
 def make_world(scenario: dict[str, Any]) -> World:
@@ -45,6 +52,7 @@ class PlantNode(Participant):
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         self.world = make_world(scenario)
+        self._run_dir = run_dir
         self._next_sample_ns = 0
         self._files = [RecordFile(run_file(robot_dir(run_dir, k), "ground_truth.csv"))
                        for k in range(1, len(self.world) + 1)] if run_dir else []
@@ -141,6 +149,12 @@ class PlantNode(Participant):
     def close(self) -> None:
         for file in self._files:
             file.close()
+        if self._run_dir is not None and len(self.world) > 1:
+            # only a fleet's: a one-robot run directory keeps exactly the files it always had
+            record = {"t_virtual_s": self.world.t_ns / 1e9,
+                      "robots": [{"robot": k, "robot_contacts": n}
+                                 for k, n in enumerate(self.world.robot_contacts, 1)]}
+            Path(self._run_dir, FLEET_FILE).write_text(json.dumps(rounded(record), indent=2, sort_keys=True) + "\n")
 
 
 def _ground_truth(p: Plant) -> dict[str, float]:
