@@ -9,7 +9,10 @@ process and gives the same answer every time it is asked.
 - trajectory tracking (§6.2): RMS and maximum distance between the ground truth
   and the reference p(t) after the transient; Fig. 8-style path in the plane;
 - the PSoC's tasks: measured response times from the kernel trace beside the
-  response-time analysis of the configured task table (as ``axebot schedule``).
+  response-time analysis of the configured task table (as ``axebot schedule``);
+- a fleet (``[fleet] robots`` > 1): all of it for each robot, from its own directory
+  against its own goals, and how near the robots came to each other
+  (``axebot/fleet_report.py``).
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ import csv
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
+from network.fleet import robot_count, robot_dir, robot_scenario
 from network.inputs_log import INPUTS_FILE, as_scenario_steps, read_inputs
 from network.rounding import rounded
 from nodes.psoc import TRACE_FILE
@@ -34,12 +38,14 @@ def read_csv(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(src)]
 
 
-def commands(scenario: dict[str, Any], inputs_path: Path) -> list[tuple[float, str, dict[str, Any]]]:
-    """Every goal and trajectory the robot was told, as ``(t_s, kind, values)`` in time
-    order: the mission's steps at their ``at_s`` and the CLI's goals at their virtual time."""
+def commands(scenario: dict[str, Any], inputs_path: Path, robot: int = 1) -> list[tuple[float, str, dict[str, Any]]]:
+    """Every goal and trajectory robot ``robot`` was told, as ``(t_s, kind, values)`` in time
+    order: its mission steps at their ``at_s`` and the CLI's goals for it at their virtual
+    time (a logged input without ``robot`` is robot 1's)."""
     told = []
     live, _ = as_scenario_steps(read_inputs(inputs_path))
-    for step in [*scenario.get("mission", []), *live]:
+    mine = [step for step in live if step.get("robot", 1) == robot]
+    for step in [*robot_scenario(scenario, robot)["mission"], *mine]:
         t_s = float(step.get("at_s", 0.0))
         if "goal" in step:
             told.append((t_s, "goal", dict(zip(POSE_KEYS, step["goal"]))))
@@ -129,26 +135,32 @@ def task_report(run_dir: Path, scenario: dict[str, Any]) -> tuple[dict[str, Any]
     return report, t0
 
 
-def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """The run's summary from its files; ``plot`` also draws its figures into ``run_dir``,
-    first telling ``on_plot`` (matplotlib takes seconds, which a user should not take
-    for a hang)."""
-    scenario = json.loads((run_dir / "scenario.json").read_text())
-    truth = read_csv(run_dir / "ground_truth.csv")
-    telemetry = read_csv(run_dir / "telemetry.csv")
+class RobotRun(NamedTuple):
+    """One robot's part of a summary and what its plots are drawn from."""
+    summary: dict[str, Any]          # ground_truth, odometry, tasks, goals, goal and errors or tracking
+    end_s: float                     # the last ground-truth instant
+    truth: list[dict[str, float]]
+    telemetry: list[dict[str, float]]
+    told: list[tuple[float, str, dict[str, Any]]]
+    reference: tuple[dict[str, Any], int] | None
+
+
+def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotRun:
+    """Robot ``robot``'s part of the summary, from the files in its own directory
+    (``network.fleet.robot_dir``), its mission steps and the CLI's commands for it."""
+    files = robot_dir(run_dir, robot)
+    truth = read_csv(files / "ground_truth.csv")
+    telemetry = read_csv(files / "telemetry.csv")
     gt = {k: truth[-1][k] for k in POSE_KEYS} if truth else None
     odo = {k: telemetry[-1][o] for k, o in zip(POSE_KEYS, ODO_KEYS)} if telemetry else None
     end_s = truth[-1]["t_ns"] / 1e9 if truth else 0.0
-    stats_path = run_dir / "hub_stats.json"
-    ended_by = json.loads(stats_path.read_text()).get("ended_by") if stats_path.exists() else None
-    summary: dict[str, Any] = {"run_dir": str(run_dir), "scenario": scenario.get("name"), "ended_by": ended_by,
-                               "t_virtual_s": end_s, "ground_truth": gt, "odometry": odo}
-    tasks, t0 = task_report(run_dir, scenario)
+    summary: dict[str, Any] = {"ground_truth": gt, "odometry": odo}
+    tasks, t0 = task_report(files, scenario)
     if tasks is not None:
         summary["tasks"] = tasks["tasks"]
         summary["cpu_utilisation"] = tasks["utilisation"]
         summary["claims"] = tasks["claims"]
-    told = commands(scenario, run_dir / INPUTS_FILE)
+    told = commands(scenario, run_dir / INPUTS_FILE, robot)
     goals = [{"t_s": t_s, **values} for t_s, kind, values in told if kind == "goal" and t_s <= end_s]
     if goals:
         summary["goals"] = goals
@@ -164,10 +176,30 @@ def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] |
         transient = float(scenario.get("report", {}).get("transient_s", DEFAULT_TRANSIENT_S))
         summary["trajectory"] = command[1]
         summary["tracking"] = tracking_errors(truth, command[1], t0, transient)
-    if truth and plot:
+    return RobotRun(summary, end_s, truth, telemetry, told, reference)
+
+
+def ended_by(run_dir: Path) -> str | None:
+    stats_path = run_dir / "hub_stats.json"
+    return json.loads(stats_path.read_text()).get("ended_by") if stats_path.exists() else None
+
+
+def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The run's summary from its files; ``plot`` also draws its figures into ``run_dir``,
+    first telling ``on_plot`` (matplotlib takes seconds, which a user should not take
+    for a hang). A fleet's summary has a part per robot (``axebot/fleet_report.py``)."""
+    scenario = json.loads((run_dir / "scenario.json").read_text())
+    if robot_count(scenario) > 1:
+        from axebot.fleet_report import summarise_fleet
+        return summarise_fleet(run_dir, scenario, plot, on_plot)
+    run = robot_run(run_dir, scenario)
+    summary: dict[str, Any] = {"run_dir": str(run_dir), "scenario": scenario.get("name"),
+                               "ended_by": ended_by(run_dir), "t_virtual_s": run.end_s, **run.summary}
+    if run.truth and plot:
         if on_plot is not None:
             on_plot(f"axebot: plotting the run into {run_dir} ...")
-        summary["plots"] = [str(p) for p in plot_run(run_dir, scenario, truth, telemetry, told, reference)]
+        summary["plots"] = [str(p) for p in plot_run(run_dir, scenario, run.truth, run.telemetry, run.told,
+                                                     run.reference)]
     if (run_dir / "run.mcap").exists():
         summary["recording"] = str(run_dir / "run.mcap")
     summary = rounded(summary)
@@ -180,32 +212,44 @@ def _fmt(p: dict[str, float]) -> str:
 
 
 def _text(s: dict[str, Any]) -> str:
+    return "\n".join([headline(s), *robot_lines(s, "  "), *file_lines(s)])
+
+
+def headline(s: dict[str, Any]) -> str:
     how = "stopped" if s.get("ended_by") == "stopped" else "finished"
-    lines = [f"axebot: run {how} at t={s['t_virtual_s']:.3f} s ({s['scenario']}), {s['run_dir']}"]
+    return f"axebot: run {how} at t={s['t_virtual_s']:.3f} s ({s['scenario']}), {s['run_dir']}"
+
+
+def robot_lines(s: dict[str, Any], indent: str) -> list[str]:
+    """One robot's lines of the text: poses, goals, errors, its task table."""
+    lines = []
     for label, key in (("ground truth", "ground_truth"), ("odometry", "odometry")):
         if s.get(key):
-            lines.append(f"  {label:<13} {_fmt(s[key])}")
+            lines.append(f"{indent}{label:<13} {_fmt(s[key])}")
     for goal in s.get("goals", []):
-        lines.append(f"  goal          {_fmt(goal)}  from t={goal['t_s']:.3f} s")
+        lines.append(f"{indent}goal          {_fmt(goal)}  from t={goal['t_s']:.3f} s")
     if "position_error_m" in s:
-        lines.append(f"  final error   position {s['position_error_m'] * 100:.2f} cm, "
+        lines.append(f"{indent}final error   position {s['position_error_m'] * 100:.2f} cm, "
                      f"orientation {s['orientation_error_rad']:.4f} rad (against the ground truth)")
     if s.get("tracking"):
         t = s["tracking"]
-        lines.append(f"  tracking      RMS {t['rms_m'] * 100:.2f} cm, max {t['max_m'] * 100:.2f} cm "
+        lines.append(f"{indent}tracking      RMS {t['rms_m'] * 100:.2f} cm, max {t['max_m'] * 100:.2f} cm "
                      f"after the first {t['after_s']:g} s (ground truth against p(t))")
     if s.get("tasks"):
-        lines.append("  task           releases  worst response  RTA bound  deadline misses")
+        lines.append(f"{indent}task           releases  worst response  RTA bound  deadline misses")
         for name, t in s["tasks"].items():
             rta = "-" if t["rta_us"] is None else f"{t['rta_us'] / 1000:.2f} ms"
             worst = "-" if t["response_us"]["max"] is None else f"{t['response_us']['max'] / 1000:.2f} ms"
-            lines.append(f"  {name:<14} {t['releases']:>8}  {worst:>14}  {rta:>9}  {t['deadline_misses']:>15}")
-        lines.append(f"  CPU load      {s['cpu_utilisation'] * 100:.1f} %")
-    for plot in s.get("plots", []):
-        lines.append(f"  plot          {plot}")
+            lines.append(f"{indent}{name:<14} {t['releases']:>8}  {worst:>14}  {rta:>9}  {t['deadline_misses']:>15}")
+        lines.append(f"{indent}CPU load      {s['cpu_utilisation'] * 100:.1f} %")
+    return lines
+
+
+def file_lines(s: dict[str, Any]) -> list[str]:
+    lines = [f"  plot          {plot}" for plot in s.get("plots", [])]
     if s.get("recording"):
         lines.append(f"  recording     {s['recording']}  (Foxglove or Lichtblick, see docs/viewing.md)")
-    return "\n".join(lines)
+    return lines
 
 
 GOAL_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
