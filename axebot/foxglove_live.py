@@ -16,6 +16,7 @@ client's time axis and the messages' log times agree.
 from __future__ import annotations
 
 import contextlib
+import re
 import sys
 import threading
 import warnings
@@ -28,6 +29,12 @@ POLL_S = 0.05
 # topics whose last message stands until it is replaced: sent again to a client that
 # subscribes later, as a latched topic would be
 LATCHED = ("/scene/arena", "/goal", "/reference/path")
+ROBOT_PREFIX = re.compile(r"^/robot\d+(?=/)")      # a fleet's robot K >= 2 (axebot/foxglove_stream.py)
+
+
+def latched(topic: str) -> bool:
+    """One of LATCHED, robot 1's or under a fleet robot's prefix (``/robot2/goal``)."""
+    return ROBOT_PREFIX.sub("", topic) in LATCHED
 
 
 class LiveServer:
@@ -62,7 +69,7 @@ class LiveServer:
         self._thread.start()
 
     def _on_subscribe(self, topic: str) -> None:
-        if topic in LATCHED:
+        if latched(topic):
             with self._lock:
                 self._resend.add(topic)
 
@@ -86,7 +93,7 @@ class LiveServer:
                 channel = self._channels[msg.topic] = self._foxglove.Channel(
                     msg.topic, schema=schema, message_encoding=spec.message_encoding, context=self._context)
             channel.log(msg.data, log_time=msg.t_ns)
-            if msg.topic in LATCHED:
+            if latched(msg.topic):
                 self._last[msg.topic] = msg
         with self._lock:
             again, self._resend = self._resend, set()

@@ -12,6 +12,13 @@ protobuf, encoded by ``foxglove-sdk`` (https://docs.foxglove.dev/docs/visualizat
 what has no well-known schema (wheel speeds, duties, CAN signals, task states) is JSON with
 a JSON Schema, which Foxglove's plots and state-transition panel read by field path.
 ``docs/viewing.md`` lists every topic.
+
+A fleet (``network/fleet.py``): robot 1's messages are those of a one-robot run, so a
+one-robot recording is what it always was; robot K's, read from its own directory, are
+on the same topics under ``/robotK`` with frames ``robotK/base_link`` and
+``robotK/odometry``. The scene topics are the world's: ``/scene/arena`` has every robot's
+body, ``/scene/rays`` every robot's rays (entity ``robotK/gp2d02``), so one 3D panel in
+the world frame shows the whole fleet.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from typing import Any, Callable, Iterable, NamedTuple
 import can
 import msgpack
 
+from network import fleet
 from network.can import codec
 from network.errors import UserError
 from network.inputs_log import INPUTS_FILE, read_inputs
@@ -46,6 +54,10 @@ CIRCLE_POINTS = 181
 CAN_ERR_FLAG = 0x20000000              # candump's error-frame bit in the identifier
 UART_STAMP = re.compile(r"^\$AXB,(-?\d+),")
 PWM_PIN = re.compile(r"psoc\.pwm([123])")          # the three H-bridges' duty pins (nodes/psoc/peripherals/pwm.py)
+SCENE_TOPICS = ("/scene/arena", "/scene/rays")     # the world's: never under a robot's prefix
+# robot 1's body keeps its one-robot blue; the others take matplotlib's tab10 order, as pose.png does
+BODY_COLOURS = ((0.2, 0.45, 0.9), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.58, 0.4, 0.74), (0.55, 0.34, 0.29),
+                (0.89, 0.47, 0.76), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81))
 
 
 class Channel(NamedTuple):
@@ -249,11 +261,47 @@ def _can_signal_schema(name: str) -> tuple[str, str, bytes, str]:
         f"CAN 0x{spec.frame_id:03X} {name} decoded by network/can/axebot.dbc")
 
 
+class _Robot:
+    """One robot's files, what has been read of them, and its names in the stream: robot 1
+    keeps the one-robot topics and frames (``/tf``, ``base_link``), robot K >= 2 has them
+    under ``/robotK`` and ``robotK/`` (``/robot2/tf``, ``robot2/base_link``)."""
+
+    def __init__(self, run_dir: Path, scenario: dict[str, Any], k: int) -> None:
+        self.k = k
+        self.dir = fleet.robot_dir(run_dir, k)
+        self.prefix = "" if k == 1 else f"/robot{k}"
+        frames = "" if k == 1 else f"robot{k}/"
+        self.base, self.odom = frames + BASE, frames + ODOM
+        self.entity = "robot" if k == 1 else f"robot{k}"          # its body in /scene/arena
+        self.rays_entity = "gp2d02" if k == 1 else f"robot{k}/gp2d02"   # its rays in /scene/rays
+        self.psoc = fleet.role("psoc", k)
+        self.mission = fleet.robot_scenario(scenario, k).get("mission", [])
+        self.truth = _Csv(self.dir / "ground_truth.csv")
+        self.telemetry = _Csv(self.dir / "telemetry.csv")
+        self.can = _Lines(self.dir / "can.log")
+        self.uart = _Lines(self.dir / "uart.log")
+        self.trace_offset = 0
+        self.trace = msgpack.Unpacker(raw=False, strict_map_key=False)
+        self.trace_header: dict[str, Any] | None = None
+        self.cpu = _CpuLoad()
+        self.duties = [0.0, 0.0, 0.0]
+        self.uart_t_ns = 0
+        self.uart_line = 0
+        self.now_ns = -1                   # its ground truth's latest instant: commands up to it are shown
+        self.told: set[tuple] = set()
+
+    def file(self, name: str) -> str:
+        """``name`` as the run directory has it (``robot2/uart.log``)."""
+        return name if self.k == 1 else f"robot{self.k}/{name}"
+
+
 class RunStream:
     """The messages of one run directory; :meth:`poll` returns what its files have
     gained since the last call, in virtual-time order within one poll.
 
     ``channels`` grows as topics first appear (a topic with no message has no channel).
+    A fleet's robots each have their own channels (``_Robot``); the scene topics are the
+    world's and show every robot.
     """
 
     def __init__(self, run_dir: Path) -> None:
@@ -268,19 +316,8 @@ class RunStream:
         self.pwm_period = load_psoc_config(self.scenario).peripherals.pwm_period_counts
         self.can_epoch_ns = can_log_epoch_ns(self.scenario)
         self.channels: dict[str, Channel] = {}
-        self._truth = _Csv(self.run_dir / "ground_truth.csv")
-        self._telemetry = _Csv(self.run_dir / "telemetry.csv")
-        self._can = _Lines(self.run_dir / "can.log")
-        self._uart = _Lines(self.run_dir / "uart.log")
-        self._trace_offset = 0
-        self._trace = msgpack.Unpacker(raw=False, strict_map_key=False)
-        self._trace_header: dict[str, Any] | None = None
-        self._cpu = _CpuLoad()
-        self._duties = [0.0, 0.0, 0.0]
-        self._uart_t_ns = 0
-        self._uart_line = 0
-        self._now_ns = -1                  # the ground truth's latest instant: commands up to it are shown
-        self._told: set[tuple] = set()
+        self.robots = [_Robot(self.run_dir, self.scenario, k)
+                       for k in range(1, fleet.robot_count(self.scenario) + 1)]
         self._started = False
 
     # -- the stream -----------------------------------------------------------------
@@ -288,29 +325,32 @@ class RunStream:
         """New messages since the last poll; ``final`` once the run has ended (takes a
         file's last line even without its newline, and closes the last CPU window)."""
         out: list[Message] = []
-        emit = self._emitter(out)
         if not self._started:
             self._started = True
-            self._arena(emit)
-        self._ground_truth(emit, final)
-        self._odometry(emit, final)
-        self._commands(emit)
-        self._can_frames(emit, final)
-        self._trace_events(emit, final)
-        self._uart_lines(emit, final)
+            self._arena(self._emitter(out, self.robots[0]))
+        for r in self.robots:
+            emit = self._emitter(out, r)
+            self._ground_truth(r, emit, final)
+            self._odometry(r, emit, final)
+            self._commands(r, emit)
+            self._can_frames(r, emit, final)
+            self._trace_events(r, emit, final)
+            self._uart_lines(r, emit, final)
         out.sort(key=lambda m: m.t_ns)      # stable: one instant keeps the sources' order
         return out
 
-    def _emitter(self, out: list[Message]) -> Callable[[int, str, bytes, tuple | None], None]:
+    def _emitter(self, out: list[Message], r: _Robot) -> Callable[[int, str, bytes, tuple | None], None]:
+        """``emit(t, topic, data)`` for robot r: its topics under its prefix, the scene's as they are."""
         def emit(t_ns: int, topic: str, data: bytes, schema: tuple | None = None) -> None:
-            if topic not in self.channels:
-                self.channels[topic] = Channel(topic, *(schema or STATIC_CHANNELS[topic]))
-            out.append(Message(t_ns, topic, data))
+            name = topic if topic in SCENE_TOPICS else r.prefix + topic
+            if name not in self.channels:
+                self.channels[name] = Channel(name, *(schema or STATIC_CHANNELS[topic]))
+            out.append(Message(t_ns, name, data))
         return emit
 
     # -- sources --------------------------------------------------------------------
     def _arena(self, emit) -> None:
-        white, body_colour = _colour(0.85, 0.85, 0.85), _colour(0.2, 0.45, 0.9, 0.8)
+        white = _colour(0.85, 0.85, 0.85)
         walls = []
         for polygon in self.walls:
             points = [fm.Point3(x=float(x), y=float(y), z=0.0) for x, y in polygon]
@@ -319,22 +359,24 @@ class RunStream:
                                           scale_invariant=False, points=points, color=white))
         rim = 2.0 * self.rim_radius_m
         arena = fm.SceneEntity(timestamp=_stamp(0), frame_id=WORLD, id="arena", frame_locked=False, lines=walls)
-        robot = fm.SceneEntity(
-            timestamp=_stamp(0), frame_id=BASE, id="robot", frame_locked=True,
+        bodies = [fm.SceneEntity(
+            timestamp=_stamp(0), frame_id=r.base, id=r.entity, frame_locked=True,
             cylinders=[fm.CylinderPrimitive(pose=_pose(0.0, 0.0, 0.0, 0.04), size=fm.Vector3(x=rim, y=rim, z=0.08),
-                                            bottom_scale=1.0, top_scale=1.0, color=body_colour)],
+                                            bottom_scale=1.0, top_scale=1.0,
+                                            color=_colour(*BODY_COLOURS[(r.k - 1) % len(BODY_COLOURS)], 0.8))],
             arrows=[fm.ArrowPrimitive(pose=_pose(0.0, 0.0, 0.0, 0.09), shaft_length=0.08, shaft_diameter=0.02,
                                       head_length=0.04, head_diameter=0.05, color=_colour(1.0, 1.0, 1.0))])
-        emit(0, "/scene/arena", fm.SceneUpdate(entities=[arena, robot]).encode())
+            for r in self.robots]
+        emit(0, "/scene/arena", fm.SceneUpdate(entities=[arena, *bodies]).encode())
 
-    def _ground_truth(self, emit, final: bool) -> None:
-        for t in self._poses(emit, self._truth, final, ("x_m", "y_m", "theta_rad"), BASE,
+    def _ground_truth(self, r: _Robot, emit, final: bool) -> None:
+        for t in self._poses(emit, r.truth, final, ("x_m", "y_m", "theta_rad"), r.base,
                              ("/tf", "/ground_truth/pose", "/ground_truth/state"), "axebot.GroundTruth",
                              "the plant's state (ground_truth.csv): pose, body velocity, wheel speeds"):
-            self._now_ns = t
+            r.now_ns = t
 
-    def _odometry(self, emit, final: bool) -> None:
-        for _ in self._poses(emit, self._telemetry, final, ("odom_x_m", "odom_y_m", "odom_theta_rad"), ODOM,
+    def _odometry(self, r: _Robot, emit, final: bool) -> None:
+        for _ in self._poses(emit, r.telemetry, final, ("odom_x_m", "odom_y_m", "odom_theta_rad"), r.odom,
                              ("/odometry/tf", "/odometry/pose", "/odometry/state"), "axebot.Odometry",
                              "what the NetPC received (telemetry.csv): odometry, measured wheel speeds"):
             pass
@@ -355,33 +397,33 @@ class RunStream:
             emit(t, state_topic, _json({k: v for k, v in row.items() if k != "t_ns"}), columns)
             yield t
 
-    def _commands(self, emit) -> None:
+    def _commands(self, r: _Robot, emit) -> None:
         """Goals and circles at the instant they were told (the mission's at_s, a CLI
-        input's virtual time), once the ground truth has reached it."""
-        steps = [(int(round(float(s.get("at_s", 0.0)) * 1e9)), s) for s in self.scenario.get("mission", [])]
+        input's virtual time), once the robot's ground truth has reached it."""
+        steps = [(int(round(float(s.get("at_s", 0.0)) * 1e9)), s) for s in r.mission]
         try:
             live = read_inputs(self.run_dir / INPUTS_FILE)
         except UserError:      # a line being written: the next poll reads it whole
             live = []
-        steps += [(line["t_ns"], {line["cmd"]: line[line["cmd"]]}) for line in live]
+        steps += [(line["t_ns"], {line["cmd"]: line[line["cmd"]]}) for line in live if line.get("robot", 1) == r.k]
         for t, step in sorted(steps, key=lambda s: s[0]):
             key = (t, json.dumps(step, sort_keys=True))
-            if t > self._now_ns or key in self._told:
+            if t > r.now_ns or key in r.told:
                 continue
             if "goal" in step:
                 x, y, theta = (float(v) for v in step["goal"])
-                self._told.add(key)
+                r.told.add(key)
                 emit(t, "/goal", fm.PoseInFrame(timestamp=_stamp(t), frame_id=WORLD, pose=_pose(x, y, theta)).encode())
             elif "trajectory" in step:
                 traj = step["trajectory"]
                 radius, heading = float(traj["radius_m"]), float(traj.get("theta_rad", 0.0))
                 poses = [_pose(radius * math.cos(a), radius * math.sin(a), heading)
                          for a in (2.0 * math.pi * k / (CIRCLE_POINTS - 1) for k in range(CIRCLE_POINTS))]
-                self._told.add(key)
+                r.told.add(key)
                 emit(t, "/reference/path", fm.PosesInFrame(timestamp=_stamp(t), frame_id=WORLD, poses=poses).encode())
 
-    def _can_frames(self, emit, final: bool) -> None:
-        for line in self._can.read(final):
+    def _can_frames(self, r: _Robot, emit, final: bool) -> None:
+        for line in r.can.read(final):
             parsed = parse_candump(line)
             if parsed is None:
                 continue
@@ -399,9 +441,9 @@ class RunStream:
             if signals is not None:
                 emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), _can_signal_schema(name))
                 if name == "Ranges":
-                    self._rays(emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
+                    self._rays(r, emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
 
-    def _rays(self, emit, t: int, readings: list[int]) -> None:
+    def _rays(self, r: _Robot, emit, t: int, readings: list[int]) -> None:
         """The eight GP2D02 as rays from the rim, as long as the distance each byte stands for."""
         lines, texts = [], []
         for angle, byte in zip(self.mount_angles, readings):
@@ -419,36 +461,38 @@ class RunStream:
                 f"{byte}: {length_cm:.0f} cm"
             texts.append(fm.TextPrimitive(pose=_pose(reach * c, reach * s, 0.0, 0.08), billboard=True, font_size=12.0,
                                           scale_invariant=True, color=colour, text=label))
-        entity = fm.SceneEntity(timestamp=_stamp(t), frame_id=BASE, id="gp2d02", frame_locked=True,
+        # one topic for every robot's rays, told apart by entity id: a 3D panel showing
+        # /scene/rays shows the whole fleet's
+        entity = fm.SceneEntity(timestamp=_stamp(t), frame_id=r.base, id=r.rays_entity, frame_locked=True,
                                 lines=lines, texts=texts,
                                 metadata=[fm.KeyValuePair(key=f"range{k + 1}", value=str(b))
                                           for k, b in enumerate(readings)])
         emit(t, "/scene/rays", fm.SceneUpdate(entities=[entity]).encode())
 
-    def _trace_events(self, emit, final: bool) -> None:
-        path = self.run_dir / "psoc_trace.msgpack"
+    def _trace_events(self, r: _Robot, emit, final: bool) -> None:
+        path = r.dir / "psoc_trace.msgpack"
         try:
             with open(path, "rb") as src:
-                src.seek(self._trace_offset)
+                src.seek(r.trace_offset)
                 chunk = src.read()
         except FileNotFoundError:
             chunk = b""
-        self._trace_offset += len(chunk)
-        self._trace.feed(chunk)
+        r.trace_offset += len(chunk)
+        r.trace.feed(chunk)
         last = None
-        for record in self._trace:
-            if self._trace_header is None:
+        for record in r.trace:
+            if r.trace_header is None:
                 if not isinstance(record, dict) or record.get("format") != TRACE_FORMAT:
                     raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
-                self._trace_header = record
+                r.trace_header = record
                 continue
             ev = TraceEvent(*record)
             last = ev.t_ns
-            self._trace_event(emit, ev)
+            self._trace_event(r, emit, ev)
         if final:
             end = self._run_end_ns()
             if end is not None and (last is None or end >= last):
-                self._cpu_windows(emit, self._cpu.advance(end))
+                self._cpu_windows(r, emit, r.cpu.advance(end))
 
     def _run_end_ns(self) -> int | None:
         try:
@@ -457,19 +501,19 @@ class RunStream:
         except (OSError, ValueError, KeyError, TypeError):
             return None
 
-    def _cpu_windows(self, emit, windows: list[tuple[int, float]]) -> None:
+    def _cpu_windows(self, r: _Robot, emit, windows: list[tuple[int, float]]) -> None:
         for t, load in windows:
-            emit(t, "/psoc/cpu_load", _json({"load": load, "window_s": self._cpu.window_ns / 1e9}))
+            emit(t, "/psoc/cpu_load", _json({"load": load, "window_s": r.cpu.window_ns / 1e9}))
 
-    def _trace_event(self, emit, ev: TraceEvent) -> None:
-        self._cpu_windows(emit, self._cpu.event(ev))
+    def _trace_event(self, r: _Robot, emit, ev: TraceEvent) -> None:
+        self._cpu_windows(r, emit, r.cpu.event(ev))
         if ev.kind == "task_state":
             emit(ev.t_ns, f"/psoc/task/{ev.name}", _json({"task": ev.name, "state": str(ev.arg)}), TASK_STATE_SCHEMA)
         elif ev.kind == "pin" and PWM_PIN.fullmatch(ev.name):
             index = int(PWM_PIN.fullmatch(ev.name).group(1)) - 1
-            self._duties[index] = ev.arg / self.pwm_period
-            emit(ev.t_ns, "/psoc/pwm", _json({"duty1": self._duties[0], "duty2": self._duties[1],
-                                             "duty3": self._duties[2], "changed": index + 1}))
+            r.duties[index] = ev.arg / self.pwm_period
+            emit(ev.t_ns, "/psoc/pwm", _json({"duty1": r.duties[0], "duty2": r.duties[1],
+                                             "duty3": r.duties[2], "changed": index + 1}))
         elif ev.kind == "mark" and ev.name == "wheel_setpoints":
             emit(ev.t_ns, "/psoc/wheel_setpoints", _json({f"wheel{k + 1}_radps": float(v) for k, v in enumerate(ev.arg)}))
         elif ev.kind == "mark" and ev.name == "reference":
@@ -478,19 +522,19 @@ class RunStream:
                                                             pose=_pose(x, y, theta)).encode())
         elif ev.kind == "mark":
             level = fm.LogLevel.Info if ev.name == "trajectory_start" else fm.LogLevel.Warning
-            emit(ev.t_ns, "/psoc/events", fm.Log(timestamp=_stamp(ev.t_ns), level=level, name="psoc.firmware",
-                                                 message=f"{ev.name}: {ev.arg}", file="psoc_trace.msgpack",
+            emit(ev.t_ns, "/psoc/events", fm.Log(timestamp=_stamp(ev.t_ns), level=level, name=f"{r.psoc}.firmware",
+                                                 message=f"{ev.name}: {ev.arg}", file=r.file("psoc_trace.msgpack"),
                                                  line=0).encode())
 
-    def _uart_lines(self, emit, final: bool) -> None:
-        for line in self._uart.read(final):
-            self._uart_line += 1
+    def _uart_lines(self, r: _Robot, emit, final: bool) -> None:
+        for line in r.uart.read(final):
+            r.uart_line += 1
             if not line:
                 continue
             stamp = UART_STAMP.match(line)
             if stamp is not None:
                 # the line's own stamp: the firmware's milliseconds when it built the line
-                self._uart_t_ns = max(self._uart_t_ns, int(stamp.group(1)) * 1_000_000)
-            emit(self._uart_t_ns, "/uart", fm.Log(timestamp=_stamp(self._uart_t_ns), level=fm.LogLevel.Info,
-                                                  name="psoc.uart", message=line, file="uart.log",
-                                                  line=self._uart_line).encode())
+                r.uart_t_ns = max(r.uart_t_ns, int(stamp.group(1)) * 1_000_000)
+            emit(r.uart_t_ns, "/uart", fm.Log(timestamp=_stamp(r.uart_t_ns), level=fm.LogLevel.Info,
+                                               name=f"{r.psoc}.uart", message=line, file=r.file("uart.log"),
+                                               line=r.uart_line).encode())

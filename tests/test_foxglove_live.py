@@ -158,3 +158,11 @@ def test_a_foxglove_port_in_use_is_refused_in_one_line(tmp_path):
                      str(tmp_path / "run"), timeout=120)
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert f"--foxglove {port}: cannot serve on 127.0.0.1:{port}" in out.stderr and "in use" in out.stderr
+
+
+def test_a_fleet_robots_goal_and_circle_are_resent_to_a_late_subscriber_as_robot_1s():
+    from axebot.foxglove_live import latched
+
+    assert all(latched(t) for t in ("/goal", "/reference/path", "/scene/arena", "/robot2/goal",
+                                    "/robot8/reference/path"))
+    assert not any(latched(t) for t in ("/tf", "/robot2/tf", "/robot2", "/robotx/goal", "/robot2/goal/x"))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from collections import Counter
 from importlib import resources
 from pathlib import Path
@@ -21,7 +22,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from axebot import Simulation
 from axebot.inline import InlineRun
 from axebot.mcap_record import write_mcap
-from network import scenario as scenarios
+from network import fleet, scenario as scenarios
 from nodes.rtos.analysis import analyse
 from nodes.rtos.trace import read_trace
 
@@ -87,14 +88,14 @@ def recorded(run_dir):
     return read_mcap(run_dir / "run.mcap")
 
 
-def test_every_channel_has_its_schema_and_one_message_per_record_of_the_run(run_dir, recorded):
-    header, by_topic, kinds = recorded
-    assert (header.profile, header.library) == ("", "axebot-emulator")
-    truth = csv_rows(run_dir / "ground_truth.csv")
-    telemetry = csv_rows(run_dir / "telemetry.csv")
-    frames = list(can.CanutilsLogReader(run_dir / "can.log"))
-    _, events = read_trace(run_dir / "psoc_trace.msgpack")
-    uart = (run_dir / "uart.log").read_bytes().decode().splitlines()
+def file_counts(files: Path, duration_s: float) -> tuple[Counter, Counter, dict[str, str]]:
+    """What one robot's files say its channels hold: each topic's message count (one-robot
+    names) but the commands' and the scene's, the trace's marks, each topic's schema."""
+    truth = csv_rows(files / "ground_truth.csv")
+    telemetry = csv_rows(files / "telemetry.csv")
+    frames = list(can.CanutilsLogReader(files / "can.log"))
+    _, events = read_trace(files / "psoc_trace.msgpack")
+    uart = (files / "uart.log").read_bytes().decode().splitlines()
 
     names = Counter()
     for frame in frames:
@@ -104,27 +105,36 @@ def test_every_channel_has_its_schema_and_one_message_per_record_of_the_run(run_
             pass
     tasks = Counter(ev.name for ev in events if ev.kind == "task_state")
     marks = Counter(ev.name for ev in events if ev.kind == "mark")
-    expected_counts = {
+    counts = Counter({
         "/tf": len(truth), "/ground_truth/pose": len(truth), "/ground_truth/state": len(truth),
         "/odometry/tf": len(telemetry), "/odometry/pose": len(telemetry), "/odometry/state": len(telemetry),
-        "/goal": 1, "/reference/path": 1, "/scene/arena": 1,
-        "/scene/rays": names["Ranges"], "/can/frames": len(frames), "/uart": len(uart),
+        "/can/frames": len(frames), "/uart": len(uart),
         "/psoc/pwm": sum(ev.kind == "pin" and ev.name.startswith("psoc.pwm") for ev in events),
         "/psoc/wheel_setpoints": marks["wheel_setpoints"], "/reference/pose": marks["reference"],
         "/psoc/events": sum(n for name, n in marks.items() if name not in ("wheel_setpoints", "reference")),
-        "/psoc/cpu_load": int(DURATION_S * 10),
+        "/psoc/cpu_load": int(duration_s * 10),
         **{f"/psoc/task/{task}": n for task, n in tasks.items()},
         **{f"/can/{name}": n for name, n in names.items()},
-    }
-    expected_schemas = {**FIXED, **{f"/psoc/task/{t}": "axebot.TaskState" for t in tasks},
-                        **{f"/can/{n}": f"axebot.can.{n}" for n in names}}
+    })
+    schemas = {**FIXED, **{f"/psoc/task/{t}": "axebot.TaskState" for t in tasks},
+               **{f"/can/{n}": f"axebot.can.{n}" for n in names}}
+    return +counts, marks, {t: schemas[t] for t in +counts}
+
+
+def test_every_channel_has_its_schema_and_one_message_per_record_of_the_run(run_dir, recorded):
+    header, by_topic, kinds = recorded
+    assert (header.profile, header.library) == ("", "axebot-emulator")
+    counts, marks, schemas = file_counts(run_dir, DURATION_S)
+    expected_counts = {**counts, "/goal": 1, "/reference/path": 1, "/scene/arena": 1,
+                       "/scene/rays": counts["/can/Ranges"]}
     assert {t: len(m) for t, m in by_topic.items()} == expected_counts
-    assert {t: k[0] for t, k in kinds.items()} == expected_schemas
+    assert {t: k[0] for t, k in kinds.items()} == {t: FIXED.get(t) or schemas[t] for t in expected_counts}
     for topic, (schema, schema_encoding, encoding) in kinds.items():
         assert (schema_encoding, encoding) == (("protobuf", "protobuf") if schema.startswith("foxglove.")
                                                else ("jsonschema", "json")), topic
     # every kind of record is there: the run reached all of them
-    assert min(expected_counts.values()) >= 1 and marks["trajectory_start"] == 1 and names["Ranges"] >= 20
+    assert marks["trajectory_start"] == 1 and counts["/can/Ranges"] >= 20
+    assert set(expected_counts) >= set(FIXED)
 
 
 def test_poses_frames_and_lines_carry_the_values_and_virtual_times_of_the_files(run_dir, recorded):
@@ -223,6 +233,61 @@ def test_two_runs_and_a_run_in_pieces_write_the_same_mcap_bytes(tmp_path, run_di
     assert (tmp_path / "again" / "run.mcap").read_bytes() == reference
     assert (tmp_path / "pieces" / "run.mcap").read_bytes() == reference
     assert write_mcap(run_dir, tmp_path / "rewritten.mcap").read_bytes() == reference
+
+
+FLEET_DURATION_S = 2.0
+
+
+@pytest.fixture(scope="module")
+def fleet_dir(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("fleet") / "run"
+    InlineRun(scenarios.load("swap"), path, FLEET_DURATION_S).run()
+    return path
+
+
+def test_a_fleet_records_every_robots_channels_with_its_own_files_counts(fleet_dir):
+    """swap.toml: robot 1's channels as in a one-robot run, robot 2's under /robot2, each
+    counted against the files in its own directory; the scene shows both."""
+    _, by_topic, kinds = read_mcap(fleet_dir / "run.mcap")
+    expected, schemas, rays = {"/scene/arena": 1}, {"/scene/arena": FIXED["/scene/arena"]}, {}
+    for k, prefix, entity in ((1, "", "gp2d02"), (2, "/robot2", "robot2/gp2d02")):
+        counts, _, robot_schemas = file_counts(fleet.robot_dir(fleet_dir, k), FLEET_DURATION_S)
+        expected.update({prefix + t: n for t, n in {**counts, "/goal": 1}.items()})
+        schemas.update({prefix + t: name for t, name in {**robot_schemas, "/goal": FIXED["/goal"]}.items()})
+        rays[entity] = counts["/can/Ranges"]
+    expected["/scene/rays"], schemas["/scene/rays"] = sum(rays.values()), FIXED["/scene/rays"]
+    assert {t: len(m) for t, m in by_topic.items()} == expected
+    assert {t: k[0] for t, k in kinds.items()} == schemas
+    assert Counter(m.entities[0].id for _, m in by_topic["/scene/rays"]) == rays
+    assert {m.entities[0].id: m.entities[0].frame_id for _, m in by_topic["/scene/rays"]} == \
+        {"gp2d02": "base_link", "robot2/gp2d02": "robot2/base_link"}
+    arena = by_topic["/scene/arena"][0][1]
+    assert [(e.id, e.frame_id, e.frame_locked) for e in arena.entities] == \
+        [("arena", "world", False), ("robot", "base_link", True), ("robot2", "robot2/base_link", True)]
+
+    truth = csv_rows(fleet_dir / "robot2" / "ground_truth.csv")
+    for (t, tf), row in zip(by_topic["/robot2/tf"], truth):
+        assert (t, tf.parent_frame_id, tf.child_frame_id) == (int(row["t_ns"]), "world", "robot2/base_link")
+        assert (tf.translation.x, tf.translation.y) == (float(row["x_m"]), float(row["y_m"]))
+    assert {tf.child_frame_id for _, tf in by_topic["/robot2/odometry/tf"]} == {"robot2/odometry"}
+    assert [(p.pose.position.x, p.pose.position.y) for _, p in by_topic["/robot2/goal"]] == [(-1.2, 0.5)]
+    assert [(p.pose.position.x, p.pose.position.y) for _, p in by_topic["/goal"]] == [(1.2, 0.5)]
+    uart = (fleet_dir / "robot2" / "uart.log").read_bytes().decode().splitlines()
+    assert [log.message for _, log in by_topic["/robot2/uart"]] == uart
+    assert {(log.name, log.file) for _, log in by_topic["/robot2/uart"]} == {("psoc2.uart", "robot2/uart.log")}
+    # robot 1 of a fleet is drawn from robot 1's files alone, as a one-robot run
+    assert [(t, tf.translation.x) for t, tf in by_topic["/tf"]] == \
+        [(int(r["t_ns"]), float(r["x_m"])) for r in csv_rows(fleet_dir / "ground_truth.csv")]
+
+
+def test_a_cli_goal_goes_to_the_channel_of_the_robot_its_line_names(fleet_dir, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(fleet_dir, run_dir)
+    (run_dir / "inputs.jsonl").write_text('{"cmd": "goal", "goal": [0.5, 1.0, 0.0], "robot": 2, "t_ns": 1000000000}\n'
+                                          '{"cmd": "goal", "goal": [0.0, 1.0, 0.0], "t_ns": 1500000000}\n')
+    _, by_topic, _ = read_mcap(write_mcap(run_dir, tmp_path / "with_goals.mcap"))
+    assert [(t, p.pose.position.x) for t, p in by_topic["/robot2/goal"]] == [(100_000_000, -1.2), (10**9, 0.5)]
+    assert [(t, p.pose.position.x) for t, p in by_topic["/goal"]] == [(100_000_000, 1.2), (1_500_000_000, 0.0)]
 
 
 def test_a_run_directory_without_a_scenario_writes_nothing(tmp_path):
