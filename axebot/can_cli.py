@@ -41,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fault.add_argument("kind", help="one of " + ", ".join(sorted(INJECT_KINDS)))
     fault.add_argument("params", nargs="*", metavar="KEY=VALUE", help="e.g. rate=1e-4, node=psoc, id=0x10")
     fault.add_argument("--run-dir", default=None, help="run directory (default: the newest live run)")
+    fault.add_argument("--robot", type=int, default=1, metavar="K", help="robot K's bus in a fleet (default 1)")
     fault.set_defaults(func=run_fault)
 
 
@@ -118,7 +119,8 @@ def fault_request_payload(args: argparse.Namespace) -> dict[str, Any]:
         validate_inject(args.kind, dict(params))
     except ConfigError as err:
         raise UserError(str(err)) from None
-    return {"kind": args.kind, **params}
+    robot = getattr(args, "robot", 1)
+    return {"kind": args.kind, **params, **({} if robot == 1 else {"robot": robot})}
 
 
 def decode_answer(raw: bytes) -> Any:

@@ -156,6 +156,8 @@ class Hub:
                 self._resources.callback(server.close)
                 self.socketcands.append(server)
             self.recorder, self.socketcand = self.recorders[0], self.socketcands[0]
+            if len(self.socketcands) > 1:
+                self._publish_fleet_buses()
             self.inputs = InputsLog(self.run_dir)
             self._resources.callback(self.inputs.close)
             self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
@@ -188,6 +190,16 @@ class Hub:
         if args.hold:
             self.conductor.pause_ns = 0
             session.declare_queryable(keys.hold(self.prefix), self._holds.put)
+
+    def _publish_fleet_buses(self) -> None:
+        """Where CAN tools reach robots 2..N (``-i axebot --bus-kwargs robot=K``): in run.json,
+        before any node attaches, so before the launcher's own next update of the file."""
+        endpoints = {str(k): {"host": s.host, "port": s.port, "channel": "can0"}
+                     for k, s in enumerate(self.socketcands[1:], 2)}
+        try:
+            runs.update_run(self.run_dir, socketcand_robots=endpoints)
+        except UserError as err:         # a run without run.json: the hub's status still names them
+            self.log.warning("socketcand endpoints of robots 2..: not in run.json (%s)", err)
 
     def _on_can_frame(self, msg: Any, sender: str, robot: int) -> None:
         self.recorders[robot - 1].record(msg)

@@ -67,10 +67,14 @@ def locate_run(channel: Any = None, runs_root: str | Path | None = None) -> runs
     raise UserError(errors[0] if errors else "no live run")
 
 
-def socketcand_endpoint(info: runs.RunInfo) -> tuple[str, int, str]:
-    entry = info.data.get("socketcand")
+def socketcand_endpoint(info: runs.RunInfo, robot: int = 1) -> tuple[str, int, str]:
+    """Robot ``robot``'s bus: robot 1's is ``socketcand`` in run.json, a fleet's others are
+    under ``socketcand_robots`` (the hub writes them once their servers listen)."""
+    entry = info.data.get("socketcand") if robot == 1 else (info.data.get("socketcand_robots") or {}).get(str(robot))
     if not isinstance(entry, dict) or "port" not in entry:
-        raise UserError(f"run {info.run_id} publishes no socketcand endpoint in {info.run_dir / runs.RUN_FILE}")
+        whose = "" if robot == 1 else f" for robot {robot}"
+        raise UserError(f"run {info.run_id} publishes no socketcand endpoint{whose} in "
+                        f"{info.run_dir / runs.RUN_FILE}")
     host = entry.get("host", "127.0.0.1")
     require_loopback(host)
     return host, int(entry["port"]), entry.get("channel", "can0")
@@ -79,10 +83,11 @@ def socketcand_endpoint(info: runs.RunInfo) -> tuple[str, int, str]:
 class AxebotBus(can.BusABC):
     """A python-can bus on the emulator's live CAN medium (via its socketcand endpoint)."""
 
-    def __init__(self, channel: Any = None, can_filters=None, runs_root: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, channel: Any = None, can_filters=None, runs_root: str | None = None, robot: int | str = 1,
+                 **kwargs: Any) -> None:
         try:
             info = locate_run(channel, runs_root)
-            host, port, bus_channel = socketcand_endpoint(info)
+            host, port, bus_channel = socketcand_endpoint(info, int(robot))
         except (UserError, ValueError) as err:
             raise can.CanInitializationError(
                 f"axebot: {err}. Start the emulator with 'axebot up', or pick a run with "
