@@ -308,7 +308,8 @@ class Processes:
         if robot > 1:
             cmd += ["--robot", str(robot)]
         if role == "hub":
-            cmd += ["--speed", "max" if self.speed is None else repr(self.speed),
+            cmd += ["--attach-timeout", repr(self.ready_timeout_s()),
+                    "--speed", "max" if self.speed is None else repr(self.speed),
                     "--socketcand-port", str(self.socketcand["port"])]
             if self.duration is not None:
                 cmd += ["--duration", repr(float(self.duration))]
@@ -319,6 +320,11 @@ class Processes:
             for endpoint in self.listen:
                 cmd += ["--listen", endpoint]
         return cmd
+
+    def ready_timeout_s(self) -> float:
+        """How long the nodes may take to start: a fleet's 3N + 1 processes start at once and
+        share the machine's cores, so the time grows with them (one robot: READY_TIMEOUT_S)."""
+        return READY_TIMEOUT_S * max(1.0, len(self.nodes) / len(fleet.nodes(1)))
 
     def _spawn(self, role: str) -> None:
         log = open(self.run_dir / "logs" / f"{role}.log", "ab")
@@ -445,7 +451,8 @@ class Processes:
         return False
 
     def _wait_ready(self, watcher: "_Watcher") -> str | None:
-        missing = watcher.wait_for(("hub", *self.nodes), READY_TIMEOUT_S, lambda: bool(self._dead()) or self._signal is not None)
+        missing = watcher.wait_for(("hub", *self.nodes), self.ready_timeout_s(),
+                                   lambda: bool(self._dead()) or self._signal is not None)
         dead = self._dead()
         if dead:
             return dead[0]
