@@ -13,9 +13,11 @@ Robots are numbered from 1, as in the fleet (network/fleet.py).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
+from network.errors import ConfigError
 from network.fleet import start_poses
 from network.scenario import section
 from plant.contact import resolve_body_contacts
@@ -46,6 +48,7 @@ class World:
                 plant.set_pose(*pose)
         self.robot_contacts = [0] * len(self.robots)
         radius = params.body.rim_radius
+        _check_start(poses, radius, self.robots[0].arena)
         bodies = [p.body for p in self.robots]
         for plant in self.robots:
             plant.scene = Scene(plant.arena, [b for b in bodies if b is not plant.body], radius)
@@ -85,3 +88,16 @@ class World:
     def gp2d02_latch(self, k: int, i: int, t_ns: int) -> int:
         """Robot k's sensor i starts a measurement at t: the ray sees walls and other robots."""
         return self.robot(k).gp2d02_latch(i, t_ns)
+
+
+def _check_start(poses: Sequence[tuple[float, float, float]], radius: float, arena: Any) -> None:
+    """No robot may start overlapping another or a wall: the first contact resolution would
+    fling them apart, which no start of a real run does."""
+    for k, (x, y, _) in enumerate(poses, 1):
+        if arena.clearance(x, y) < radius:
+            raise ConfigError(f"fleet.start[{k - 1}]: robot {k} at ({x:g}, {y:g}) m overlaps a wall "
+                              f"(its rim radius is {radius:g} m)")
+        for j, (xj, yj, _) in enumerate(poses[:k - 1], 1):
+            if math.hypot(x - xj, y - yj) < 2 * radius:
+                raise ConfigError(f"fleet.start: robots {j} and {k} overlap at the start (centres "
+                                  f"{math.hypot(x - xj, y - yj):.3f} m apart, rims need {2 * radius:g} m)")

@@ -4,6 +4,7 @@ plant participant; docs/plant.md "Several robots")."""
 import copy
 import csv
 import math
+import re
 
 import pytest
 
@@ -264,3 +265,13 @@ def test_malformed_signals_are_counted_and_dropped():
     step = node.advance(0, 2 * MS, bad)
     assert step.outbox == [] and node.ignored_signals == len(bad) == node.malformed.total
     assert all(p.state_dict()["bridge1_duty"] == 0.0 for p in node.world.robots)
+
+
+@pytest.mark.parametrize("poses, says", [
+    ([(0.0, 0.5, 0.0), (0.1, 0.5, 0.0)], "robots 1 and 2 overlap at the start"),
+    ([(0.0, 0.0, 0.0), (2.95, 0.5, 0.0)], "fleet.start[1]: robot 2 at (2.95, 0.5) m overlaps a wall"),
+])
+def test_a_start_with_robots_overlapping_each_other_or_a_wall_is_refused(poses, says):
+    from network.errors import ConfigError
+    with pytest.raises(ConfigError, match=re.escape(says)):
+        World(read(base_section()), poses, seed=1)
