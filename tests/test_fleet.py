@@ -140,3 +140,14 @@ def test_each_robot_is_told_its_own_mission_steps_and_cli_goals(tmp_path):
     inputs.write_text('{"cmd": "goal", "goal": [0.0, 1.0, 0.0], "robot": 0, "t_ns": 2000000000}\n')
     with pytest.raises(UserError, match="line 1: robot must be"):
         commands(scenario, inputs, 1)
+
+
+def test_four_robots_crossing_at_the_centre_all_reach_their_goals_without_touching(tmp_path):
+    """swap4.toml: two pairs swap places across the same centre; every robot's avoidance
+    sees the others, and nobody's rim touches anybody's."""
+    summary = run(scenarios.load("swap4"), tmp_path / "run", 8.0)
+    f = summary["fleet"]
+    assert f["robots"] == 4 and f["robot_contacts"] == 0 and f["touching_rows"] == 0 and f["min_rim_gap_m"] > 0.05
+    assert contacts(tmp_path / "run") == [0, 0, 0, 0]
+    for r in summary["robots"]:
+        assert r["position_error_m"] < GOAL_M and r["goal_reached_s"] is not None, r["robot"]
