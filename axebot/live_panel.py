@@ -3,9 +3,11 @@
 On a terminal, a Rich panel redrawn in place: virtual time, real-time factor and lag,
 pose and goal, the PSoC's mode (with the watchdog's or a stop's reason), each node's
 health, the CAN bus load, deadline misses, and for a ``--duration`` run a progress bar
-with the expected end. When stdout is not a terminal (a pipe, a log file, CI) the same
-facts come as one plain line every ``PLAIN_EVERY_S`` of wall time, so a log stays
-readable and greppable. Everything comes from :class:`axebot.status_feed.StatusFeed`.
+with the expected end. A fleet's panel has one row per robot instead (its pose, goal,
+mode, the health of its PSoC, mbed and NetPC, and its own bus's load) under the world's
+nodes, the hub and the plant. When stdout is not a terminal (a pipe, a log file, CI)
+the same facts come as one plain line every ``PLAIN_EVERY_S`` of wall time, so a log
+stays readable and greppable. Everything comes from :class:`axebot.status_feed.StatusFeed`.
 """
 
 from __future__ import annotations
@@ -21,10 +23,13 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
+from axebot.fleet_status import health, mode_text, robot_numbers, robot_status
 from axebot.status_feed import StatusFeed
+from network import fleet
 
 PLAIN_EVERY_S = 10.0
-ROLES = ("hub", "plant", "psoc", "mbed", "netpc")
+WORLD_ROLES = ("hub", "plant")
+ROLES = (*WORLD_ROLES, *fleet.ROBOT_NODES)
 
 
 def _pose(p: dict[str, Any] | None) -> str:
@@ -32,22 +37,28 @@ def _pose(p: dict[str, Any] | None) -> str:
 
 
 def facts(status: dict[str, Any], duration_s: float | None, wall_now: float | None = None) -> dict[str, Any]:
-    """The numbers both forms show, from one ``axebot status`` snapshot."""
+    """The numbers both forms show, from one ``axebot status`` snapshot; a fleet's
+    also has ``robots``, one entry per robot (None for one robot)."""
     nodes = status.get("nodes", {})
-    hub, psoc = nodes.get("hub", {}), nodes.get("psoc", {})
+    hub = nodes.get("hub", {})
     t = status.get("t_virtual_s")
     rtf = hub.get("real_time_factor")
+    numbers = robot_numbers(status)
+    robots = [_robot_facts(status, k) for k in numbers]
+    one = robots[0]
     out: dict[str, Any] = {
         "t": t, "rtf": rtf, "lag_ms": hub.get("lag_ms"), "speed": hub.get("speed"),
-        "pose": status.get("ground_truth"), "goal": status.get("goal"),
-        "mode": (psoc.get("mode") or "-") + (f" ({psoc['stop_reason']})" if psoc.get("stop_reason") else ""),
-        "health": {role: ("lost" if role in (hub.get("lost_nodes") or {}) else
-                          "up" if nodes.get(role, {}).get("alive") else "down") for role in ROLES},
-        "bus_load": ((status.get("can") or {}).get("bus_load") or {}).get("last_second"),
-        "misses": {name: task["deadline_misses"] for name, task in (psoc.get("tasks") or {}).items()
-                   if task.get("deadline_misses")},
-        "fraction": None, "remaining_wall_s": None,
+        "pose": one["pose"], "goal": one["goal"], "mode": one["mode"],
+        "health": {role: health(status, role) for role in ROLES},
+        "bus_load": one["bus_load"], "misses": one["misses"],
+        "robots": None, "fraction": None, "remaining_wall_s": None,
     }
+    if len(numbers) > 1:
+        # the robots' own nodes are on their rows; a task's misses name their PSoC
+        out["robots"] = robots
+        out["health"] = {role: health(status, role) for role in WORLD_ROLES}
+        out["misses"] = {f"{fleet.role('psoc', r['robot'])} {name}": n
+                         for r in robots for name, n in r["misses"].items()}
     if duration_s and t is not None:
         out["fraction"] = min(1.0, t / duration_s)
         # the real-time factor is virtual seconds per wall second so far: the rest at that pace
@@ -56,13 +67,31 @@ def facts(status: dict[str, Any], duration_s: float | None, wall_now: float | No
     return out
 
 
+def _robot_facts(status: dict[str, Any], k: int) -> dict[str, Any]:
+    r = robot_status(status, k)
+    return {"robot": k, "pose": r["ground_truth"], "goal": r["goal"], "mode": mode_text(r["psoc"]),
+            "bare_mode": r["psoc"].get("mode") or "-", "stop_reason": r["psoc"].get("stop_reason"),
+            "health": {name: health(status, fleet.role(name, k)) for name in fleet.ROBOT_NODES},
+            "bus_load": (r["can"].get("bus_load") or {}).get("last_second"),
+            "misses": {name: task["deadline_misses"] for name, task in (r["psoc"].get("tasks") or {}).items()
+                       if task.get("deadline_misses")}}
+
+
+def _load(load: float | None) -> str:
+    return "-" if load is None else f"{100 * load:.1f} %"
+
+
 def plain_line(f: dict[str, Any], duration_s: float | None) -> str:
     t = "?" if f["t"] is None else f"{f['t']:.3f}"
-    parts = [f"axebot: t={t} s", f"rtf {f['rtf']}", f"lag {f['lag_ms']} ms", f"pose {_pose(f['pose'])}",
-             f"mode {f['mode']}",
-             "nodes " + " ".join(f"{r}:{h}" for r, h in f["health"].items()),
-             "bus " + ("-" if f["bus_load"] is None else f"{100 * f['bus_load']:.1f} %"),
-             "misses " + (", ".join(f"{k} {v}" for k, v in f["misses"].items()) or "0")]
+    parts = [f"axebot: t={t} s", f"rtf {f['rtf']}", f"lag {f['lag_ms']} ms"]
+    if f["robots"] is None:
+        parts += [f"pose {_pose(f['pose'])}", f"mode {f['mode']}"]
+    else:
+        parts += [f"robot {r['robot']} {_pose(r['pose'])} mode {r['mode']} "
+                  + " ".join(f"{name}:{h}" for name, h in r["health"].items()) for r in f["robots"]]
+    parts += ["nodes " + " ".join(f"{r}:{h}" for r, h in f["health"].items()),
+              "bus " + ("/".join(_load(r["bus_load"]) for r in f["robots"]) if f["robots"] else _load(f["bus_load"])),
+              "misses " + (", ".join(f"{k} {v}" for k, v in f["misses"].items()) or "0")]
     if f["fraction"] is not None:
         left = "" if f["remaining_wall_s"] is None else f", ends in ~{f['remaining_wall_s']:.0f} s"
         parts.append(f"{100 * f['fraction']:.0f} % of {duration_s:g} s{left}")
@@ -76,14 +105,18 @@ def panel(f: dict[str, Any], duration_s: float | None, title: str) -> Group:
     t = "waiting for the first status" if f["t"] is None else f"{f['t']:.3f} s"
     table.add_row("virtual time", t)
     table.add_row("real-time factor", f"{f['rtf']}  (speed {f['speed']}, lag {f['lag_ms']} ms)")
-    table.add_row("pose", _pose(f["pose"]))
-    table.add_row("goal", _pose(f["goal"]))
-    table.add_row("PSoC mode", Text(f["mode"], style="bold red" if "stop" in f["mode"] else ""))
-    health = Text()
-    for role, state in f["health"].items():
-        health.append(f"{role} {state}  ", style="green" if state == "up" else "bold red")
-    table.add_row("nodes", health)
-    table.add_row("CAN bus load", "-" if f["bus_load"] is None else f"{100 * f['bus_load']:.1f} % (last second)")
+    if f["robots"] is None:
+        table.add_row("pose", _pose(f["pose"]))
+        table.add_row("goal", _pose(f["goal"]))
+        table.add_row("PSoC mode", _mode(f["mode"]))
+    table.add_row("nodes", _health(f["health"]))
+    if f["robots"] is None:
+        table.add_row("CAN bus load", "-" if f["bus_load"] is None else f"{100 * f['bus_load']:.1f} % (last second)")
+    else:
+        table.add_row("robots", _robot_rows(f["robots"]))
+        for r in f["robots"]:
+            if r["stop_reason"]:
+                table.add_row(f"robot {r['robot']} stopped", Text(r["stop_reason"], style="bold red"))
     misses = ", ".join(f"{k} {v}" for k, v in f["misses"].items())
     table.add_row("deadline misses", Text(misses or "none", style="bold red" if misses else ""))
     parts: list[Any] = [Text(title, style="bold"), table]
@@ -97,6 +130,37 @@ def panel(f: dict[str, Any], duration_s: float | None, title: str) -> Group:
                     f"{100 * f['fraction']:.0f} % of {duration_s:g} s virtual{end}")
         parts.append(bar)
     return Group(*parts)
+
+
+def _mode(mode: str) -> Text:
+    return Text(mode, style="bold red" if "stop" in mode else "")
+
+
+def _health(states: dict[str, str]) -> Text:
+    out = Text()
+    for role, state in states.items():
+        out.append(f"{role} {state}", style="green" if state == "up" else "bold red")
+        out.append("  ")
+    out.rstrip()
+    return out
+
+
+def _robot_rows(robots: list[dict[str, Any]]) -> Table:
+    """One row per robot of a fleet, a row of a terminal of 100 to 120 columns: poses to the
+    centimetre, the mode without a stop's reason (a row of its own below), the nodes that
+    are not up by name, else "all up"."""
+    table = Table(box=None, padding=(0, 1), pad_edge=False, header_style="dim")
+    for name in ("", "x m  y m  θ rad", "goal", "mode", "nodes", "bus"):
+        table.add_column(name, no_wrap=True)
+    for r in robots:
+        sick = {name: state for name, state in r["health"].items() if state != "up"}
+        table.add_row(str(r["robot"]), _short(r["pose"]), _short(r["goal"]), _mode(r["bare_mode"]),
+                      _health(sick) if sick else Text("all up", style="green"), _load(r["bus_load"]))
+    return table
+
+
+def _short(p: dict[str, Any] | None) -> str:
+    return "-" if not p else f"{p['x_m']:+.2f} {p['y_m']:+.2f} {p['theta_rad']:+.2f}"
 
 
 class LivePanel:

@@ -42,3 +42,49 @@ def test_the_panel_renders_every_fact_and_a_progress_bar():
     empty = io.StringIO()
     Console(file=empty, width=120).print(panel(facts({}, None), None, "run r1"))
     assert "waiting for the first status" in empty.getvalue()
+
+
+FLEET = {
+    "t_virtual_s": 3.0, "robot": 1, "ground_truth": {"x_m": -1.0, "y_m": 0.5, "theta_rad": 0.0},
+    "goal": {"x_m": 1.2, "y_m": 0.5, "theta_rad": 0.0}, "can": {"bus_load": {"last_second": 0.012}},
+    "robots": [{"robot": 1, "ground_truth": {"x_m": -1.0, "y_m": 0.5, "theta_rad": 0.0},
+                "goal": {"x_m": 1.2, "y_m": 0.5, "theta_rad": 0.0}, "mode": "point"},
+               {"robot": 2, "ground_truth": {"x_m": 0.75, "y_m": 0.25, "theta_rad": 3.0}, "goal": None,
+                "mode": "watchdog_stop"}],
+    "nodes": {"hub": {"alive": True, "real_time_factor": 1.0, "lag_ms": 0.2, "speed": 1.0,
+                      "lost_nodes": {"mbed2": 2.5}, "robots": {"2": {"can": {"bus_load": {"last_second": 0.034}}}}},
+              "plant": {"alive": True},
+              "psoc": {"alive": True, "mode": "point", "tasks": {"motor": {"deadline_misses": 0}}},
+              "mbed": {"alive": True}, "netpc": {"alive": True},
+              "psoc2": {"alive": True, "mode": "watchdog_stop", "stop_reason": "no CAN frame from the mbed for 250 ms",
+                        "tasks": {"motor": {"deadline_misses": 2}}},
+              "mbed2": {"alive": False}, "netpc2": {"alive": False}},
+}
+
+
+def test_a_fleet_has_one_row_per_robot_with_its_own_nodes_and_bus():
+    f = facts(FLEET, None)
+    assert f["health"] == {"hub": "up", "plant": "up"}
+    assert [r["robot"] for r in f["robots"]] == [1, 2]
+    two = f["robots"][1]
+    assert two["pose"] == {"x_m": 0.75, "y_m": 0.25, "theta_rad": 3.0} and two["goal"] is None
+    assert two["health"] == {"psoc": "up", "mbed": "lost", "netpc": "down"}
+    assert two["bus_load"] == 0.034 and f["robots"][0]["bus_load"] == 0.012
+    assert f["misses"] == {"psoc2 motor": 2}
+    out = io.StringIO()
+    Console(file=out, width=120, force_terminal=True, color_system=None).print(panel(f, None, "run r2"))
+    text = out.getvalue()
+    rows = {line.split()[0]: line for line in text.splitlines() if line.split()[:1] in (["1"], ["2"])}
+    assert rows["2"].split()[1:5] == ["+0.75", "+0.25", "+3.00", "-"], text      # no goal yet
+    for part in ("watchdog_stop", "mbed lost", "netpc down", "3.4 %"):
+        assert part in rows["2"], (part, text)
+    assert "psoc" not in rows["2"]                           # a node that is up is not named
+    for part in ("-1.00 +0.50 +0.00", "+1.20 +0.50 +0.00", "point", "all up", "1.2 %"):
+        assert part in rows["1"], (part, text)
+    assert "robot 2 stopped   no CAN frame from the mbed for 250 ms" in text
+    assert "psoc2 motor 2" in text and "hub up  plant up" in text
+    assert "pose" not in text and "PSoC mode" not in text   # no robot-1-only rows in a fleet's panel
+    line = plain_line(f, None)
+    for part in ("robot 1 x -1.000 m", "robot 2 x +0.750 m", "mode watchdog_stop (no CAN frame",
+                 "mbed:lost netpc:down", "nodes hub:up plant:up", "bus 1.2 %/3.4 %", "misses psoc2 motor 2"):
+        assert part in line, (part, line)
