@@ -54,10 +54,10 @@ class StatusFeed:
                     listener(status)
             self._stop.wait(max(0.0, self.period_s - (time.monotonic() - started)))
 
-    def send_goal(self, goal: tuple[float, float, float]) -> dict[str, Any]:
-        """The NetPC's answer to a goal, or a UserError saying why there is none."""
+    def send_goal(self, goal: tuple[float, float, float], robot: int = 1) -> dict[str, Any]:
+        """Robot ``robot``'s NetPC's answer to a goal, or a UserError saying why there is none."""
         try:
-            return send_goal(self._session, self.info, goal)
+            return send_goal(self._session, self.info, goal, robot)
         except zenoh.ZError as err:
             raise UserError(f"run {self.info.run_id}: the hub did not take the goal ({err})") from None
 

@@ -8,11 +8,17 @@ click and a drag on the arena post ``/api/goal``, which goes to the NetPC over t
 launcher's own status session (the run's ``tools`` credential), as ``axebot goal``
 does.
 
+A fleet: every robot is drawn (its rim, heading, path, rays and goal); one of them is
+the selected one (``/api/state?robot=K``, ``/api/goal`` with ``"robot": K``), whose
+goal a click and a drag set and whose wheels and task timeline the page shows.
+
 Where each part comes from: pose, goal, mode, wheels, ranges, pacing and node health
-from the status queries (:class:`axebot.status_feed.StatusFeed`); the path from the
-tail of ``ground_truth.csv`` (every 10 ms of virtual time, whatever the polling rate);
-the timeline from the tail of ``psoc_trace.msgpack``; a node's death from
-``failure.json``. All three files are on disk at least every 100 ms of virtual time.
+from the status queries (:class:`axebot.status_feed.StatusFeed`); a robot's rays from
+the bytes its NetPC last received (what its avoidance acts on; the PSoC's until the
+NetPC has some); the path from the tail of the robot's ``ground_truth.csv`` (every
+10 ms of virtual time, whatever the polling rate); the timeline from the tail of its
+``psoc_trace.msgpack``; a node's death from ``failure.json``. These files are on disk
+at least every 100 ms of virtual time; robot K >= 2 writes its own in ``robotK/``.
 
 The server is the standard library's ThreadingHTTPServer on 127.0.0.1 unless the user
 names another address; it answers only requests whose Host is its own address, and a
@@ -32,10 +38,13 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
 import msgpack
 
+from axebot.fleet_status import robot_status
 from axebot.status_feed import StatusFeed
+from network import fleet
 from network.errors import UserError
 from nodes.netpc.goals import validate_goal
 
@@ -59,16 +68,37 @@ def parse_address(text: str | None) -> tuple[str, int]:
     return (host.strip("[]") or "127.0.0.1"), number
 
 
+class BadRequest(UserError):
+    """A request this server cannot read (a robot the run does not have): HTTP 400."""
+
+
+def robot_number(value: Any, robots: int) -> int:
+    """The robot a request names (default 1), or a BadRequest saying which the run has."""
+    if value is None:
+        return 1
+    number = value
+    if isinstance(value, str):
+        try:
+            number = int(value)
+        except ValueError:
+            number = None
+    if isinstance(number, bool) or not isinstance(number, int) or not 1 <= number <= robots:
+        raise BadRequest(f"robot {value!r}: this run has " +
+                         ("one robot, 1" if robots == 1 else f"robots 1 to {robots}"))
+    return number
+
+
 def _value(entry: Any) -> Any:
     """A scenario parameter: ``{value, unit, source}`` or a bare value."""
     return entry["value"] if isinstance(entry, dict) and "value" in entry else entry
 
 
 def scene(scenario: dict[str, Any]) -> dict[str, Any]:
-    """What does not change during a run: the walls, the robot's size, the sensors."""
+    """What does not change during a run: the walls, the robots' number and size, the sensors."""
     plant = scenario.get("plant", {})
     gp = plant.get("gp2d02", {})
     return {"run": scenario.get("name"), "description": scenario.get("description"),
+            "robots": fleet.robot_count(scenario),
             "walls": _value(plant.get("arena", {}).get("walls", [])),
             "rim_radius_m": _value(plant.get("body", {}).get("rim_radius", 0.09)),
             "mount_angles_deg": _value(gp.get("mount_angles_deg", [])),
@@ -238,9 +268,13 @@ class WebView:
         self.run_dir = run_dir
         self.scenario = scenario
         self.scene = scene(scenario)
+        self.robots = self.scene["robots"]
         self.page = resources.files("axebot.views").joinpath("index.html").read_bytes()
-        self.path = PathTail(run_dir / "ground_truth.csv")
-        self.timeline = TimelineTail(run_dir / "psoc_trace.msgpack")
+        # every robot's tails follow their files whichever robot the page shows, so a
+        # newly selected robot's timeline is there at once, not after its whole trace
+        numbers = range(1, self.robots + 1)
+        self.paths = {k: PathTail(fleet.robot_dir(run_dir, k) / "ground_truth.csv") for k in numbers}
+        self.timelines = {k: TimelineTail(fleet.robot_dir(run_dir, k) / "psoc_trace.msgpack") for k in numbers}
         self._lock = threading.Lock()
         self.goals_sent = 0
         self.server = ThreadingHTTPServer((host, port), _handler(self))
@@ -272,34 +306,45 @@ class WebView:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
-    def state(self) -> dict[str, Any]:
-        """Everything the page draws, one snapshot."""
+    def state(self, robot: int = 1) -> dict[str, Any]:
+        """Everything the page draws, one snapshot: every robot under ``robots``, and the
+        selected robot ``robot`` in detail at the top (its pose as ``robot``)."""
         status = self.feed.latest or {}
         with self._lock:
-            self.path.update()
-            self.timeline.update()
-            path = list(self.path.points)
-            timeline = self.timeline.view()
+            for tail in (*self.paths.values(), *self.timelines.values()):
+                tail.update()
+            paths = {k: list(tail.points) for k, tail in self.paths.items()}
+            timeline = self.timelines[robot].view()
         nodes = status.get("nodes", {})
-        hub, psoc = nodes.get("hub", {}), nodes.get("psoc", {})
-        pose = status.get("ground_truth")
+        hub = nodes.get("hub", {})
+        robots = [self._robot(robot_status(status, k), paths[k]) for k in range(1, self.robots + 1)]
+        chosen = robot_status(status, robot)
+        psoc = chosen["psoc"]
         tasks = psoc.get("tasks") or {}
         return {
             "run_id": status.get("run_id"), "t_virtual_s": status.get("t_virtual_s"),
             "speed": hub.get("speed"), "real_time_factor": hub.get("real_time_factor"), "lag_ms": hub.get("lag_ms"),
-            "robot": pose, "odometry": status.get("odometry"), "goal": status.get("goal"),
+            "selected": robot, "robots": robots,
+            "robot": chosen["ground_truth"], "odometry": chosen["odometry"], "goal": chosen["goal"],
             "mode": psoc.get("mode"), "stop_reason": psoc.get("stop_reason"),
             "wheels": {"speeds_radps": psoc.get("wheel_speeds_radps"),
                        "setpoints_radps": psoc.get("wheel_setpoints_radps")},
-            "rays": rays(pose, psoc.get("ranges_raw") or [], self.scenario) if pose else [],
+            "rays": robots[robot - 1]["rays"],
             "nodes": {role: bool(n.get("alive")) for role, n in nodes.items()},
             "lost_nodes": hub.get("lost_nodes") or {},
             "failure": self._failure(),
             "deadline_misses": {name: t.get("deadline_misses", 0) for name, t in tasks.items()},
-            "bus_load": ((status.get("can") or {}).get("bus_load") or {}).get("last_second"),
-            "path": path, "timeline": timeline, "goals_sent": self.goals_sent,
+            "bus_load": (chosen["can"].get("bus_load") or {}).get("last_second"),
+            "timeline": timeline, "goals_sent": self.goals_sent,
             "status_updates": self.feed.updates,
         }
+
+    def _robot(self, r: dict[str, Any], path: list[tuple[float, float]]) -> dict[str, Any]:
+        """What the arena shows of one robot."""
+        pose = r["ground_truth"]
+        raws = r["netpc"].get("ranges_raw") or r["psoc"].get("ranges_raw") or []
+        return {"robot": r["robot"], "pose": pose, "goal": r["goal"], "mode": r["psoc"].get("mode"),
+                "rays": rays(pose, raws, self.scenario) if pose else [], "path": path}
 
     def _failure(self) -> dict[str, Any] | None:
         try:
@@ -310,12 +355,14 @@ class WebView:
     def goal(self, body: bytes) -> dict[str, Any]:
         try:
             request = json.loads(body)
+            # the robot first: a goal for a robot the run does not have is a wrong request
+            robot = robot_number(request.get("robot"), self.robots) if isinstance(request, dict) else 1
             goal = validate_goal(float(request["x_m"]), float(request["y_m"]), float(request["theta_rad"]))
         except (ValueError, KeyError, TypeError) as err:
             raise UserError(f"a goal is JSON {{\"x_m\", \"y_m\", \"theta_rad\"}} of finite numbers ({err})") from None
-        answer = self.feed.send_goal(goal)
+        answer = self.feed.send_goal(goal, robot)
         self.goals_sent += 1
-        return {"ok": True, "goal": dict(zip(("x_m", "y_m", "theta_rad"), goal)),
+        return {"ok": True, "robot": robot, "goal": dict(zip(("x_m", "y_m", "theta_rad"), goal)),
                 "t_virtual_s": answer["t_virtual_ns"] / 1e9}
 
 
@@ -353,13 +400,18 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
         def do_GET(self) -> None:
             if not self._host_ok():
                 return
-            route = self.path.split("?", 1)[0]
+            url = urlsplit(self.path)
+            route = url.path
             if route in ("/", "/index.html"):
                 self._send(HTTPStatus.OK, view.page, "text/html; charset=utf-8")
             elif route == "/api/scene":
                 self._json(HTTPStatus.OK, view.scene)
             elif route == "/api/state":
-                self._json(HTTPStatus.OK, view.state())
+                try:
+                    robot = robot_number(parse_qs(url.query).get("robot", [None])[-1], view.robots)
+                except BadRequest as err:
+                    return self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": str(err)})
+                self._json(HTTPStatus.OK, view.state(robot))
             else:
                 self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no such page {route}"})
 
@@ -379,6 +431,8 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
                 return self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": "a goal is a small JSON object"})
             try:
                 self._json(HTTPStatus.OK, view.goal(self.rfile.read(length)))
+            except BadRequest as err:
+                self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": str(err)})
             except UserError as err:
                 self._json(HTTPStatus.UNPROCESSABLE_ENTITY, {"ok": False, "error": str(err)})
 
