@@ -20,6 +20,7 @@ import pytest
 
 from axebot.web_view import BadRequest, TimelineTail, parse_address, ray_length_m, robot_number
 from network.errors import UserError
+from tests.figures import colour_mask
 from tests.netutil import axebot, pid_alive, port_free, running, wait_for
 
 websocket = pytest.importorskip("websocket", reason="the test extras' websocket-client is not installed")
@@ -111,8 +112,19 @@ class Chromium:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-        for pid in _session_members(self.proc.pid):
-            os.kill(pid, signal.SIGKILL)
+
+        def killed() -> bool:
+            # a killed process stays listed until the kernel has run its exit, and a zygote
+            # may fork once more meanwhile: kill what is there until nothing is
+            members = _session_members(self.proc.pid)
+            for pid in members:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            return not members
+
+        wait_for(killed, 15)
 
 
 def _session_members(sid: int) -> list[int]:
@@ -229,7 +241,9 @@ def test_a_fleet_draws_every_robot_and_a_drag_sends_the_goal_to_the_selected_one
             # (the page's script may not have run yet)
             assert wait_for(lambda: browser.js(f"{drawn} ? Object.values({drawn}.robots).filter(r => r.robot_px)"
                                                ".length : 0") == 2, 60), browser.js(drawn)
-            assert browser.js("state.robots.every(r => r.rays.length === 8 && r.path.length > 0)")
+            # a path once the plant has flushed its ground_truth.csv (every 100 ms of virtual time)
+            assert wait_for(lambda: browser.js("state.robots.every(r => r.rays.length === 8 && r.path.length > 0)"),
+                            30), browser.js("state.robots")
             # the legend chooses robot 1, the key 2 robot 2
             button = browser.js("(() => { const r = document.getElementById('legend-1').getBoundingClientRect(); "
                                 "return [r.left + r.width / 2, r.top + r.height / 2]; })()")
@@ -267,10 +281,15 @@ def test_a_fleet_draws_every_robot_and_a_drag_sends_the_goal_to_the_selected_one
             # the picture on the way, robot 2 between where it was and its goal
             assert wait_for(lambda: gap(2) < 0.6 * first_gap, 120), (gap(2), first_gap)
             screenshot(browser, run_dir / "web_view_fleet.png")
+            box = browser.js("(() => { const r = arena.getBoundingClientRect(); "
+                             "return [r.left, r.top, r.right, r.bottom].map(Math.round); })()")
             assert wait_for(lambda: gap(2) < 0.3 * first_gap, 120), (gap(2), first_gap)
             assert browser.js("state.timeline.tasks").count("kinematic") == 1
         finally:
             browser.close()
         assert not pid_alive(browser.proc.pid) and not _session_members(browser.proc.pid)
     assert port_free(port)
-    assert (run_dir / "web_view_fleet.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # each robot's colour on the arena of the picture: its rim, path, rays and goal
+    left, top, right, bottom = box
+    for colour in ("#3a86ff", "#ff006e"):
+        assert colour_mask(run_dir / "web_view_fleet.png", colour)[top:bottom, left:right].sum() > 200, colour
