@@ -121,8 +121,7 @@ def assemble_status(info: runs.RunInfo, alive: set[str], reports: dict[str, Any]
     if n > 1:
         status["robot"] = k
         if robot is None:
-            status["robots"] = [{"robot": j, **{key: value for key, value in _robot_view(reports, n, j).items()
-                                                if key != "can"}} for j in range(1, n + 1)]
+            status["robots"] = [{"robot": j, **_robot_view(reports, n, j)} for j in range(1, n + 1)]
     return rounded(status)
 
 

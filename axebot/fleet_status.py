@@ -27,11 +27,8 @@ def robot_status(status: dict[str, Any], k: int) -> dict[str, Any]:
     if entry is None:
         entry = status if k == 1 else {}
     nodes = status.get("nodes", {})
-    hub = nodes.get("hub", {})
-    # robot 1's bus is the status' own; robot K's is under the hub's per-robot entries
-    can = status.get("can") if k == 1 else ((hub.get("robots") or {}).get(str(k)) or {}).get("can")
     return {"robot": k, "ground_truth": entry.get("ground_truth"), "odometry": entry.get("odometry"),
-            "goal": entry.get("goal"), "can": can or {},
+            "goal": entry.get("goal"), "can": entry.get("can") or {},
             **{name: nodes.get(fleet.role(name, k), {}) for name in fleet.ROBOT_NODES}}
 
 
