@@ -350,13 +350,14 @@ class RunStream:
 
     # -- sources --------------------------------------------------------------------
     def _arena(self, emit) -> None:
-        white = _colour(0.85, 0.85, 0.85)
+        # a mid grey: the walls show on the dark and on the light theme's background alike
+        wall_colour = _colour(0.45, 0.48, 0.52)
         walls = []
         for polygon in self.walls:
             points = [fm.Point3(x=float(x), y=float(y), z=0.0) for x, y in polygon]
             kind = fm.LinePrimitiveLineType.LineLoop if len(points) > 2 else fm.LinePrimitiveLineType.LineStrip
-            walls.append(fm.LinePrimitive(type=kind, pose=_pose(0.0, 0.0, 0.0), thickness=0.03,
-                                          scale_invariant=False, points=points, color=white))
+            walls.append(fm.LinePrimitive(type=kind, pose=_pose(0.0, 0.0, 0.0), thickness=0.05,
+                                          scale_invariant=False, points=points, color=wall_colour))
         rim = 2.0 * self.rim_radius_m
         arena = fm.SceneEntity(timestamp=_stamp(0), frame_id=WORLD, id="arena", frame_locked=False, lines=walls)
         bodies = [fm.SceneEntity(

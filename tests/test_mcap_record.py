@@ -222,6 +222,15 @@ def test_the_shipped_layout_shows_channels_the_file_has(recorded):
         topic, field = path.split(".", 1)
         if topic in json_fields:
             assert field in json_fields[topic], path
+    # a panel's own title: Foxglove reads one key, Lichtblick another (a "title" key neither)
+    for pid, cfg in panels.items():
+        assert cfg["foxglovePanelTitle"] == cfg["lichtblickPanelTitle"] != "", pid
+        assert "title" not in cfg, pid
+    # the 3D panel's frames are frames the file's transforms name
+    frames = {name for topic in ("/tf", "/odometry/tf") for _, tf in by_topic[topic]
+              for name in (tf.parent_frame_id, tf.child_frame_id)}
+    three_d = panels["3D!axebot"]
+    assert {three_d["followTf"]} | {layer["frameId"] for layer in three_d["layers"].values()} <= frames
 
 
 def test_two_runs_and_a_run_in_pieces_write_the_same_mcap_bytes(tmp_path, run_dir):
