@@ -40,7 +40,7 @@ from network.errors import ConfigError
 from network.media import Media
 from network.profile import WallProfile
 from network.scenario import check_keys, require_number, section
-from network.window import NEVER_NS, REPLY, Done, Envelope, Grant
+from network.window import NEVER_NS, REPLY, SIGNAL, Done, Envelope, Grant
 
 PASSIVE = "plant"                 # answers sample requests only; never sends by itself
 RUN_KEYS = ("seed", "duration_s", "on_node_loss", "epoch_s")
@@ -190,6 +190,7 @@ class Conductor:
         self.profile = WallProfile()
         self._t_ns = (-1, 0)          # (round, virtual time) of the last computation
         self.pause_ns: int | None = None  # run_until's target: every participant stops exactly there
+        self._asked: tuple[int, list[int]] = (-1, [])   # the plant's last sample requests: (instant, robots)
 
     def _paths(self) -> None:
         edges = [(p, q, d) for p in self.active for q in self.active
@@ -281,6 +282,7 @@ class Conductor:
         clock.sample_ns = done.sample_ns
         clock.grants += 1
         if role == PASSIVE:          # the samples are on their way: the readers may go on
+            self._check_answered(done)
             for other in self.active:
                 if self.clocks[other].sample_ns == done.reached_ns and self.media.reads_plant(other):
                     self.clocks[other].sample_ns = None
@@ -288,6 +290,20 @@ class Conductor:
             if env.kind == REPLY:
                 self.on_reply(role, env)
         self.media.route(role, [env for env in done.outbox if env.kind != REPLY])
+
+    def _check_answered(self, done: Done) -> None:
+        """A plant that answers a read without its sample would be asked again at the same
+        instant for ever: it is a failed plant, said at once."""
+        t_read, robots = self._asked
+        if t_read != done.reached_ns:
+            return
+        answered = {env.payload[2] for env in done.outbox if env.kind == SIGNAL and isinstance(env.payload, list)
+                    and len(env.payload) == 3 and env.payload[0] == "sensors"}
+        missing = [k for k in robots if k not in answered]
+        if missing:
+            raise ParticipantFailed(PASSIVE, f"answered no sensor frame for the read of robot {missing[0]} "
+                                             f"at t={t_read} ns")
+        self._asked = (-1, [])
 
     # ---------------------------------------------------------------- planning
     def _plan(self, limit_ns: int) -> dict[str, Grant]:
@@ -332,7 +348,9 @@ class Conductor:
             earliest = self._earliest_activity(self._bounds())
             if any(max(self.clocks[r].reached_ns, earliest[r]) < t_read for r in readers if r not in waiting):
                 return
-        self.media.request_samples(t_read, [robot_of(r) for r in readers if waiting.get(r) == t_read])
+        robots = [robot_of(r) for r in readers if waiting.get(r) == t_read]
+        self.media.request_samples(t_read, robots)
+        self._asked = (t_read, robots)
         grants[PASSIVE] = self._grant(PASSIVE, t_read, inclusive=True)
 
     def _final_plant_grant(self, grants: dict[str, Grant]) -> None:

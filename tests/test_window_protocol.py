@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import random
 
+import pytest
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from network.conductor import Conductor, ConductorConfig, Pacer
+from network.conductor import Conductor, ConductorConfig, Pacer, ParticipantFailed
 from network.host import InlineTransport
 from network.participant import Participant
 from network.media import Media
@@ -106,11 +108,16 @@ class Plant(Participant):
         self.now = 0
 
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        out = []
         for env in inbox:
             assert env.t_ns >= self.now and env.t_ns <= t_end_ns
-            self.pins.append(env.payload[1])
+            name, value, robot = env.payload
+            if name == "sample":           # a read: answered with what the pins did so far
+                out.append(Envelope(env.t_ns, SIGNAL, ["sensors", list(self.pins), robot]))
+            else:
+                self.pins.append(value)
         self.now = t_end_ns
-        return Step([Envelope(t_end_ns, SIGNAL, ["sensors", list(self.pins)])], t_end_ns)
+        return Step(out, t_end_ns)
 
 
 class ChoppingPacer(Pacer):
@@ -163,3 +170,19 @@ def test_quiet_intervals_are_jumped_in_one_window():
     parts, media, conductor = _run(7, 40 * MS, None)
     events = sum(len(p.log) for p in parts[1:]) + sum(1 for _ in parts[0].pins)
     assert conductor.seq <= 3 * events + 4
+
+
+class SilentPlant(Plant):
+    """Takes every pin change and sample request, answers none."""
+
+    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
+        super().advance(t_start_ns, t_end_ns, inbox)
+        return Step([], t_end_ns)
+
+
+def test_a_plant_that_answers_a_read_without_its_sample_is_named_not_waited_on_for_ever():
+    parts = [SilentPlant(), Scripted("psoc", 1, 40 * MS, reads=True), Scripted("mbed", 1, 40 * MS),
+             Scripted("netpc", 1, 40 * MS)]
+    conductor = Conductor(InlineTransport(parts), Media(SCENARIO, 1), ConductorConfig(40 * MS), Pacer(None))
+    with pytest.raises(ParticipantFailed, match="plant: answered no sensor frame for the read of robot 1"):
+        conductor.run()
