@@ -194,13 +194,15 @@ class Conductor:
     def _paths(self) -> None:
         edges = [(p, q, d) for p in self.active for q in self.active
                  if (d := self.media.min_delay_ns(p, q)) is not None]
-        # the message paths that avoid one participant (None: all of them), for the lookahead rules
-        self._edges = {without: [(p, q, d) for p, q, d in edges if without not in (p, q)]
-                       for without in (None, *self.active)}
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
         # a robot's nodes: the media join only those, so the shortest paths never leave them
         self._bus = {p: self.media.bus_index(p) for p in self.active}
         self._group = {p: tuple(r for r in self.active if robot_of(r) == robot_of(p)) for p in self.active}
+        # each robot's message paths that avoid one of its nodes (None: all of them), for the
+        # lookahead rules; per robot, so a fleet's planning does not scan every robot's paths
+        self._edges = {(group, without): [(p, q, d) for p, q, d in edges
+                                          if p in group and q in group and without not in (p, q)]
+                       for group in set(self._group.values()) for without in (None, *group)}
         self._on_bus = [tuple(p for p in self.active if self._bus[p] == b) for b in range(len(self.media.buses))]
 
     def lose(self, role: str, reason: str) -> None:
@@ -375,7 +377,7 @@ class Conductor:
         """EOT_p: the earliest instant each participant of ``group`` may send, through chains
         of messages among the others (Bellman-Ford on a handful of nodes)."""
         eot = {p: earliest[p] for p in group if p != without}
-        edges = [(p, q, d) for p, q, d in self._edges[without] if p in eot and q in eot]
+        edges = self._edges[group, without]
         for _ in range(len(eot) - 1):
             for p, q, d in edges:
                 if eot[p] + d < eot[q]:
