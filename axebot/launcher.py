@@ -270,6 +270,21 @@ def _speed(text: str) -> float | None:
         raise UserError(f"--speed {text!r}: give a positive number or 'max'") from None
 
 
+def end_by_pid(procs: Any, grace_s: float) -> None:
+    """SIGTERM to each process still running, SIGKILL to any still there ``grace_s`` later."""
+    procs = list(procs)
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for proc in procs:
+        try:
+            proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 def free_loopback_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
@@ -348,16 +363,7 @@ class Processes:
             deadline = time.monotonic() + ORDERLY_STOP_S
             while time.monotonic() < deadline and any(p.poll() is None for p in self.procs.values()):
                 time.sleep(0.02)
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + STOP_GRACE_S
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        end_by_pid(self.procs.values(), STOP_GRACE_S)
 
     def log_tail(self, role: str) -> str:
         path = self.run_dir / "logs" / f"{role}.log"

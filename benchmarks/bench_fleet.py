@@ -48,6 +48,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
+from axebot.launcher import end_by_pid  # noqa: E402
 from network import fleet  # noqa: E402
 
 MODES = ("inline", "one_host", "namespaces")
@@ -239,16 +240,7 @@ class FleetRun:
 
     def stop(self) -> None:
         """Whatever is still running (a failure): SIGTERM, then SIGKILL, each by pid."""
-        for proc in self.procs.values():
-            if proc.returncode is None and proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + 5
-        for proc in self.procs.values():
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        end_by_pid([p for p in self.procs.values() if p.returncode is None], 5.0)
 
 
 def run_distributed(scenario_file: Path, run_dir: Path, n: int, seconds: float, hosts=None) -> dict:
