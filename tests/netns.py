@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from axebot.launcher import ROLE_MODULES
+from network import fleet
 from network.roles import ALL as ROLES, NODES
 
 REPO = Path(__file__).resolve().parent.parent
@@ -146,15 +147,17 @@ class HostsRun:
     """One prepared run with the hub and every node in its own namespace.
 
     ``via`` maps a node to a relay host: that node connects to the relay's endpoint,
-    the relay to the hub's (router to router)."""
+    the relay to the hub's (router to router). ``host_of`` places a fleet's nodes (default:
+    each role on the host of its own name)."""
 
     def __init__(self, hosts: Hosts, run_dir: Path, scenario: str = "point", speed: str = "max",
-                 duration: float = 6.0, via: dict[str, str] | None = None) -> None:
+                 duration: float = 6.0, via: dict[str, str] | None = None, host_of=None) -> None:
         self.hosts = hosts
         self.run_dir = Path(run_dir)
         self.run_id = self.run_dir.name
         self.scenario, self.speed, self.duration = scenario, speed, duration
         self.via = via or {}
+        self.host_of = host_of or (lambda role: role)
         self.endpoint = f"tls/{hosts.address['hub']}:{ZENOH_PORT}"
         self.procs: dict[str, subprocess.Popen] = {}
 
@@ -190,10 +193,13 @@ class HostsRun:
         for relay in sorted(set(self.via.values())):
             self._spawn(relay, relay, [py, "-m", "network.relay", "--run-dir", str(self.run_dir),
                                        "--listen", self.relay_endpoint(relay), "--connect", self.endpoint])
-        for role in NODES:
+        scenario = json.loads((self.run_dir / "scenario.json").read_text())
+        for role in fleet.nodes(fleet.robot_count(scenario)):
             router = self.relay_endpoint(self.via[role]) if role in self.via else self.endpoint
-            self._spawn(role, role, [py, "-m", ROLE_MODULES[role], "--role", role, "--run-dir", str(self.run_dir),
-                                     "--router", router])
+            name, robot = fleet.split(role)
+            self._spawn(role, self.host_of(role), [py, "-m", ROLE_MODULES[name], "--role", name,
+                                                   "--run-dir", str(self.run_dir), "--router", router,
+                                                   *(["--robot", str(robot)] if robot > 1 else [])])
 
     def status(self) -> dict:
         """``axebot status --json``, asked from the hub's host, as a user there would."""

@@ -200,3 +200,30 @@ def test_nothing_is_left_behind_once_the_namespaces_go(tmp_path):
 
 def _netns_list() -> str:
     return subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+
+
+def test_a_fleet_with_a_host_per_robot_gives_the_files_of_the_inline_run(tmp_path):
+    """swap.toml's two robots, each robot's PSoC, mbed and NetPC on a host of its own, the
+    hub and the plant on a third: every robot's files are those of the same run inline."""
+    from axebot.inline import InlineRun
+    from network import fleet, scenario as scenarios
+
+    with Hosts(("hub", "robot1", "robot2")) as made:
+        names = list(made.made)
+        run = HostsRun(made, tmp_path / "fleet", scenario="swap", duration=3.0,
+                       host_of=lambda role: "hub" if role == "plant" else f"robot{fleet.split(role)[1]}")
+        run.start()
+        try:
+            codes = run.wait(300)
+        finally:
+            for proc in run.procs.values():
+                if proc.poll() is None:
+                    proc.kill()
+        assert codes == dict.fromkeys(run.procs, 0), {name: run.log_tail(name) for name in run.procs}
+        assert set(run.procs) == {"hub", "plant", "psoc", "mbed", "netpc", "psoc2", "mbed2", "netpc2"}
+    assert not set(names) & set(_netns_list().split())
+    InlineRun(scenarios.load("swap"), tmp_path / "inline", 3.0).run()
+    for robot_dir in ("", "robot2/"):
+        for name in RUN_FILES:
+            hosts_file, inline_file = run.run_dir / robot_dir / name, tmp_path / "inline" / robot_dir / name
+            assert hosts_file.read_bytes() == inline_file.read_bytes(), robot_dir + name
