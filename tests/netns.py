@@ -237,6 +237,12 @@ class HostsRun:
                 codes[name] = None
         return codes
 
+    def kill_leftovers(self) -> None:
+        """Whatever of the run is still running (a test that failed midway), killed by pid."""
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.kill()
+
     def log_tail(self, name: str, lines: int = 20) -> str:
         try:
             return "\n".join((self.run_dir / "logs" / f"{name}.log").read_text().splitlines()[-lines:])

@@ -52,9 +52,7 @@ def _run_sampling(run: HostsRun, sample, one_host) -> object:
         seen = sample()
         codes = run.wait(240)
     finally:
-        for proc in run.procs.values():
-            if proc.poll() is None:
-                proc.kill()
+        run.kill_leftovers()
     assert codes == dict.fromkeys(run.procs, 0), {name: run.log_tail(name) for name in run.procs}
     for name in RUN_FILES:
         assert (run.run_dir / name).read_bytes() == (one_host / name).read_bytes(), f"{name} differs from one host"
@@ -117,9 +115,7 @@ def test_a_host_cut_off_is_a_lost_node_named_at_its_virtual_time_and_the_psoc_wa
         codes = run.wait(240, roles=("hub", "plant", "psoc", "netpc"))
     finally:
         hosts.link("mbed", up=True)
-        for proc in run.procs.values():
-            if proc.poll() is None:
-                proc.kill()
+        run.kill_leftovers()
     assert codes == {"hub": 0, "plant": 0, "psoc": 0, "netpc": 0}, codes
     rows = list(csv.DictReader((run.run_dir / "ground_truth.csv").open()))
     assert float(rows[-1]["t_ns"]) == 5e9                       # the plant ran to the end
@@ -216,9 +212,7 @@ def test_a_fleet_with_a_host_per_robot_gives_the_files_of_the_inline_run(tmp_pat
         try:
             codes = run.wait(300)
         finally:
-            for proc in run.procs.values():
-                if proc.poll() is None:
-                    proc.kill()
+            run.kill_leftovers()
         assert codes == dict.fromkeys(run.procs, 0), {name: run.log_tail(name) for name in run.procs}
         assert set(run.procs) == {"hub", "plant", "psoc", "mbed", "netpc", "psoc2", "mbed2", "netpc2"}
     assert not set(names) & set(_netns_list().split())
