@@ -170,31 +170,70 @@ def _closed_port():
         return s.getsockname()[1]
 
 
-def test_stock_can_logger_subprocess_via_plugin(server, tmp_path):
-    """`python -m can.logger -i axebot` with no channel: the newest live run under ./runs."""
+def _tcp_rx_queue(pid: int, remote_port: int) -> int | None:
+    """Bytes waiting unread in process ``pid``'s TCP socket to ``remote_port`` on loopback
+    (``/proc/net/tcp``: tx_queue:rx_queue, matched to the process's socket inodes)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes and int(fields[2].split(":")[1], 16) == remote_port:
+            return int(fields[4].split(":")[1], 16)
+    return None
+
+
+def _idle_in_recv(pid: int, port: int) -> bool:
+    """Blocked (state S) with nothing unread on its socket: the tool has taken every frame
+    it was sent (python-can's socketcand bus hands out what it buffered before it waits)."""
+    state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    return state == "S" and _tcp_rx_queue(pid, port) == 0
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
+def test_stock_can_logger_subprocess_via_plugin(server, tmp_path, inherited):
+    """`python -m can.logger -i axebot` with no channel: the newest live run under ./runs.
+
+    SIGINT ends it whether it started with SIGINT's default action or ignoring it (as a
+    background job of a non-interactive shell does); the test waits on what the logger has
+    read, never on a wall-clock sleep."""
     write_run(tmp_path / "runs", "20260101T000000-2", server.port)
     out = tmp_path / "out.log"
     env = dict(os.environ, AXEBOT_RUNS_ROOT="")
     proc = subprocess.Popen([PY, "-m", "can.logger", "-i", "axebot", "-f", str(out)], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=_ignore_sigint if inherited == "ignored" else None)
+    frames = [frame(0x100 + k, bytes([k] * (k % 9)), 10.0 + k / 1000) for k in range(10)]
     try:
-        deadline = time.monotonic() + 15
-        while server.client_count == 0 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-        assert server.client_count == 1, proc.stdout.read().decode() if proc.poll() is not None else "no client"
-        time.sleep(0.1)
-        for k in range(10):
-            server.broadcast(frame(0x100 + k, bytes([k] * (k % 9)), 10.0 + k / 1000))
-        time.sleep(1.0)
+        assert wait_for(lambda: server.client_count == 1 or proc.poll() is not None, 60), "no client in rawmode"
+        assert proc.poll() is None, proc.stdout.read().decode()
+        for msg in frames:
+            server.broadcast(msg)
+        # written to its socket, and read: idle with nothing unread, seen twice in a row
+        idle = [False]
+
+        def took_every_frame() -> bool:
+            now = server.unsent_bytes == 0 and _idle_in_recv(proc.pid, server.port)
+            both, idle[0] = now and idle[0], now
+            return both
+        assert wait_for(took_every_frame, 60, step=0.1), "the logger did not read the frames"
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=10)
+        proc.wait(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
         proc.stdout.close()
     lines = [ln for ln in out.read_text().splitlines() if ln.strip()]
-    assert len(lines) == 10
     assert lines[0].startswith("(10.000000) can0 100#")
     assert [m.arbitration_id for m in can.LogReader(out)] == [0x100 + k for k in range(10)]
 

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import socket
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -93,6 +95,7 @@ class AxebotBus(can.BusABC):
                 f"axebot: {err}. Start the emulator with 'axebot up', or pick a run with "
                 f"-c RUN_DIR (channel=RUN_DIR)") from None
         _probe(host, port, info.run_id)
+        _let_ctrl_c_end_the_tool()
         try:
             self._inner = SocketCanDaemonBus(channel=bus_channel, host=host, port=port)
         except (can.CanError, OSError, TimeoutError) as err:
@@ -151,6 +154,16 @@ def check_sendable(msg: can.Message) -> None:
         raise can.CanOperationError(f"axebot: {len(msg.data)} data bytes; a classical CAN frame carries at most 8")
     if msg.dlc != len(msg.data):
         raise can.CanOperationError(f"axebot: DLC {msg.dlc} but {len(msg.data)} data bytes; they must agree")
+
+
+def _let_ctrl_c_end_the_tool() -> None:
+    """python-can's tools (``can.logger``, ``can.viewer``, ``can.player``) end on
+    KeyboardInterrupt, which Python raises only if SIGINT had its default action when the
+    interpreter started: one started in the background by a non-interactive shell, or by a
+    supervisor that ignores SIGINT, inherits SIG_IGN and would never end on Ctrl-C or
+    ``kill -INT``. A tool that opens an axebot bus ends on SIGINT whatever it inherited."""
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _probe(host: str, port: int, run_id: str) -> None:

@@ -156,6 +156,12 @@ class SocketcandServer:
         with self._lock:
             return sum(1 for c in self._clients.values() if c.raw)
 
+    @property
+    def unsent_bytes(self) -> int:
+        """Frame bytes held for clients and not yet written to their sockets."""
+        with self._lock:
+            return sum(len(c.out) + sum(map(len, c.pending)) for c in self._clients.values())
+
     def start(self) -> "SocketcandServer":
         family = socket.AF_INET6 if ":" in self.host else socket.AF_INET
         self._listener = socket.socket(family, socket.SOCK_STREAM)
