@@ -9,10 +9,14 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo demo-hosts test bench wheel-check clean
 
-$(STAMP): pyproject.toml
+EXAMPLE_NODE := examples/battery_monitor
+
+$(STAMP): pyproject.toml $(EXAMPLE_NODE)/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# a node package of a user's, installed as a user would: its entry point registers its node type
+	$(BIN)/python -m pip install --quiet --no-deps -e $(EXAMPLE_NODE)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -1,16 +1,17 @@
-# The emulated AxeBot network as services: the same five processes `axebot up` starts,
-# one container each, on the compose network. The hub's router listens on its container's
-# loopback and, for the nodes, on its compose-network address only (tls/hub:PORT, TLS with
-# the run's own certificates); each node finds it through AXEBOT_ROUTER. Nothing is
-# published on the host unless you add compose.publish.yaml. docs/deploy.md has the
-# two-machine set-up.
+# The emulated AxeBot network as services: the processes `axebot up` starts, one container
+# each, on the compose network. The hub's router listens on its container's loopback and, for
+# the nodes, on its compose-network address only (tls/hub:PORT, TLS with the run's own
+# certificates); each node finds it through AXEBOT_ROUTER. Nothing is published on the host
+# unless you add compose.publish.yaml. docs/deploy.md has the two-machine set-up.
+# Written by `axebot compose`.
 #
 #   docker compose up                                   # point scenario, real time, one host
 #   AXEBOT_SPEED=max AXEBOT_DURATION=20 docker compose up
 #   docker compose --profile relay up                   # plus a relay router for another site
 #
-# On a second host, with a copy of runs/compose (credentials/, tls/ca.pem, scenario.json):
-#   AXEBOT_ROUTER=tls/HUB_HOST_ADDRESS:7448 docker compose up --no-deps psoc mbed
+# On a second host, with a copy of runs/compose (credentials/, tls/ca.pem, scenario.json,
+# network.json):
+#   AXEBOT_ROUTER=tls/HUB_HOST_ADDRESS:7448 docker compose up --no-deps psoc mbed netpc
 #
 # The tests (tests/test_compose.py) parse this file and run every service's command
 # locally, with its environment and health check, because this machine has no Docker engine.
@@ -59,19 +60,19 @@ services:
 
   plant:
     <<: *node
-    command: python -m plant --role plant --run-dir runs/compose
+    command: python -m network.node_process --role plant --run-dir runs/compose
 
   psoc:
     <<: *node
-    command: python -m nodes.psoc --role psoc --run-dir runs/compose
+    command: python -m network.node_process --role psoc --run-dir runs/compose
 
   mbed:
     <<: *node
-    command: python -m nodes.mbed --role mbed --run-dir runs/compose
+    command: python -m network.node_process --role mbed --run-dir runs/compose
 
   netpc:
     <<: *node
-    command: python -m nodes.netpc --role netpc --run-dir runs/compose
+    command: python -m network.node_process --role netpc --run-dir runs/compose
 
   # A router for a second site (router to router): that site's nodes set
   # AXEBOT_ROUTER=tls/relay:7448, the relay joins the hub over TLS.

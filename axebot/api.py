@@ -27,7 +27,8 @@ from typing import Any
 
 import msgpack
 
-from network import fleet, keys, runs, scenario as scenarios
+from axebot import networks
+from network import fleet, keys, runs, scenario as scenarios, topology as topologies
 from network.errors import ConfigError, UserError
 from network.inputs_log import InputsLog
 from network.window import Envelope
@@ -92,6 +93,13 @@ class _Commands:
         self._send(_command("gains", {"kp": kp, "ki": ki, "wheel_kp": wheel_kp, "wheel_ki": wheel_ki}),
                    self._robot(robot))
 
+    def _goal_role(self, robot: int) -> str:
+        """Robot ``robot``'s node that takes the commands (the AxeBot's NetPC)."""
+        node = topologies.goal_node(self.topology)
+        if node is None:
+            raise UserError(f"network {self.topology.name} has no node that takes outside inputs")
+        return self.topology.role(node, robot)
+
     def _robot(self, robot: int) -> int:
         n = fleet.robot_count(self.scenario)
         if isinstance(robot, bool) or not isinstance(robot, int) or not 1 <= robot <= n:
@@ -128,18 +136,19 @@ class Simulation(_Commands):
     """
 
     def __init__(self, scenario: dict[str, Any] | str, run_dir: str | Path | None = None, *,
-                 duration_s: float | None = None, speed: float | None = None) -> None:
+                 duration_s: float | None = None, speed: float | None = None, network: str | None = None) -> None:
         from axebot.inline import InlineRun
         self.scenario = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
+        self.topology = networks.of_scenario(self.scenario, network)
         if duration_s is None:
             duration_s = self.scenario.get("run", {}).get("duration_s")
         self.run_id = runs.new_run_id()
         self.run_dir = Path(run_dir) if run_dir is not None else runs.DEFAULT_RUNS_ROOT / self.run_id
-        self._inline = InlineRun(self.scenario, self.run_dir, duration_s, speed)
+        self._inline = InlineRun(self.scenario, self.run_dir, duration_s, speed, topology=self.topology)
         runs.write_run(self.run_dir, {"run_id": self.run_id, "state": "running", "mode": "inline",
                                       "router": None, "key_prefix": None, "scenario": self.scenario.get("name"),
                                       "speed": speed or "max", "duration_s": duration_s,
-                                      "robots": fleet.robot_count(self.scenario)})
+                                      "robots": fleet.robot_count(self.scenario), "network": self.topology.name})
         self._inputs = InputsLog(self.run_dir)
         self._ids = 0
         self.replies: list[dict[str, Any]] = []
@@ -183,29 +192,31 @@ class Simulation(_Commands):
             conductor.pacer.pause()
         return True
 
-    def fault(self, kind: str, robot: int = 1, **params: Any) -> int:
+    def fault(self, kind: str, robot: int = 1, bus: str | None = None, **params: Any) -> int:
         """A CAN fault (``unplug``, ``plug``, ``bit_error_rate``, ``babbling`` ...) on robot
-        ``robot``'s bus, applied at the bus's current instant; returns that instant in ns."""
+        ``robot``'s bus (``bus``: its name, default the network's first), applied at the
+        bus's current instant; returns that instant in ns."""
         self._open()
         robot = self._robot(robot)
         try:
-            at_ns, checked = self._inline.media.buses[robot - 1].inject(kind, **params)
-        except ConfigError as err:
+            at_ns, checked = self._inline.media.buses[self._inline.media.robot_bus(robot, bus)].inject(kind, **params)
+        except (ConfigError, ValueError) as err:
             raise UserError(str(err)) from None
-        self._inputs.fault(at_ns, kind, checked, robot)
+        self._inputs.fault(at_ns, kind, checked, robot, bus)
         return at_ns
 
     def _send(self, request: dict[str, Any], robot: int) -> None:
         self._open()
         self._ids += 1
-        self._inline.media.submit_input(self._inline.conductor.commit_ns(), fleet.role("netpc", robot), self._ids,
+        self._inline.media.submit_input(self._inline.conductor.commit_ns(), self._goal_role(robot), self._ids,
                                         request)
 
     def _on_reply(self, role: str, env: Envelope) -> None:
         _, answer = env.payload
         self.replies.append(answer)
         if answer.get("ok"):
-            self._inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]], fleet.split(role)[1])
+            self._inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]],
+                                 self.topology.split(role)[1])
 
     def status(self, robot: int | None = None) -> dict[str, Any]:
         """What ``axebot status --json [--robot K]`` shows of a distributed run, from the models here."""
@@ -243,16 +254,18 @@ class Network(_Commands):
     POLL_S = 0.02
 
     def __init__(self, scenario: dict[str, Any] | str, run_dir: str | Path | None = None, *,
-                 duration_s: float | None = None, speed: float | None = None) -> None:
+                 duration_s: float | None = None, speed: float | None = None, network: str | None = None) -> None:
         from axebot.launcher import Processes, prepare_run_dir
         self.scenario = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
+        self.topology = networks.of_scenario(self.scenario, network)
         if duration_s is None:
             duration_s = self.scenario.get("run", {}).get("duration_s")
         self.duration_s = duration_s
         self.run_id = runs.new_run_id()
         self.run_dir = prepare_run_dir(Path(run_dir) if run_dir is not None else
-                                       runs.DEFAULT_RUNS_ROOT / self.run_id, self.scenario)
-        self._procs = Processes(self.run_dir, self.run_id, self.scenario, speed, duration_s, hold=True)
+                                       runs.DEFAULT_RUNS_ROOT / self.run_id, self.scenario, self.topology)
+        self._procs = Processes(self.run_dir, self.run_id, self.scenario, speed, duration_s, hold=True,
+                                topology=self.topology)
         self._closed = False
         watcher = self._procs.start(lambda *a: None)
         if isinstance(watcher, int):
@@ -295,16 +308,16 @@ class Network(_Commands):
     def step(self) -> bool:
         raise UserError("a distributed Network runs in windows the hub plans; use run(until_s)")
 
-    def fault(self, kind: str, robot: int = 1, **params: Any) -> int:
+    def fault(self, kind: str, robot: int = 1, bus: str | None = None, **params: Any) -> int:
         self._open()
-        answer = self._ask(keys.can_fault(self._info.key_prefix), {"kind": kind, "robot": self._robot(robot),
-                                                                   **params})
+        where = {"robot": self._robot(robot), **({} if bus is None else {"bus": bus})}
+        answer = self._ask(keys.can_fault(self._info.key_prefix), {"kind": kind, **where, **params})
         return answer["t_virtual_ns"]
 
     def _send(self, request: dict[str, Any], robot: int) -> None:
         self._open()
         # the NetPC answers once the run moves on from the hold: the query is not awaited
-        self._session.get(keys.external_input(self._info.key_prefix, fleet.role("netpc", robot)),
+        self._session.get(keys.external_input(self._info.key_prefix, self._goal_role(robot)),
                           payload=msgpack.packb(request), handler=lambda reply: None)
 
     def status(self, robot: int | None = None) -> dict[str, Any]:

@@ -42,6 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fault.add_argument("params", nargs="*", metavar="KEY=VALUE", help="e.g. rate=1e-4, node=psoc, id=0x10")
     fault.add_argument("--run-dir", default=None, help="run directory (default: the newest live run)")
     fault.add_argument("--robot", type=int, default=1, metavar="K", help="robot K's bus in a fleet (default 1)")
+    fault.add_argument("--bus", default=None, metavar="NAME",
+                       help="which CAN bus of the network (default: its first; axebot networks lists them)")
     fault.set_defaults(func=run_fault)
 
 
@@ -119,8 +121,8 @@ def fault_request_payload(args: argparse.Namespace) -> dict[str, Any]:
         validate_inject(args.kind, dict(params))
     except ConfigError as err:
         raise UserError(str(err)) from None
-    robot = getattr(args, "robot", 1)
-    return {"kind": args.kind, **params, **({} if robot == 1 else {"robot": robot})}
+    robot, bus = getattr(args, "robot", 1), getattr(args, "bus", None)
+    return {"kind": args.kind, **params, **({} if robot == 1 else {"robot": robot}), **({} if bus is None else {"bus": bus})}
 
 
 def decode_answer(raw: bytes) -> Any:

@@ -19,15 +19,17 @@ INTERNAL_ERROR_EXIT = 70    # EX_SOFTWARE (sysexits.h)
 # that order. Only the module of the command given is imported (python-can's BACKENDS
 # table is the model), so `axebot status` does not load the plant, the DBC or matplotlib.
 COMMANDS = {
-    "up": ("axebot.launcher", "start the whole network (hub, plant, psoc, mbed, netpc)"),
+    "up": ("axebot.launcher", "start the whole network (the hub and every node)"),
     "replay": ("axebot.launcher", "run a finished run again, with its CLI inputs at their virtual times"),
     "prepare": ("axebot.launcher", "write a run directory for processes started by hand or by compose.yaml"),
-    "goal": ("axebot.client", "send a point-stabilisation goal from the NetPC node"),
+    "goal": ("axebot.client", "send a point-stabilisation goal to the node that takes goals (AxeBot: the NetPC)"),
     "status": ("axebot.client", "pose, node health and bus load of the live run"),
     "schedule": ("axebot.schedule", "run a task set on the emulated kernel alone; measured vs. RTA"),
     "trace": ("axebot.trace", "export a PSoC kernel trace to Perfetto JSON, VCD or a Gantt PNG"),
     "plant": ("axebot.plant_cli", "run the robot's physics alone with constant duties"),
     "can": ("axebot.can_cli", "CAN bus tools: frame timing, fault injection"),
+    "networks": ("axebot.networks_cli", "the built-in networks and the node types installed"),
+    "compose": ("axebot.compose_cli", "write the compose file of a network: one service per node"),
 }
 
 
@@ -36,7 +38,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     help when no known command is given (``axebot --help``)."""
     parser = argparse.ArgumentParser(
         prog="axebot",
-        description="Emulator of the AxeBot robot's microcontroller network.",
+        description="Emulator of multi-node microcontroller networks of mobile robots (the AxeBot's built in).",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     if command in COMMANDS:

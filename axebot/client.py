@@ -1,8 +1,9 @@
 """``axebot goal`` and ``axebot status``: a user's commands to a live run.
 
 Both talk only to the run's hub endpoint (a Zenoh client on 127.0.0.1). A goal
-goes to the NetPC node, which sends it down the real path; status gathers what
-each process reports about itself plus who is alive.
+goes to the node of the network that takes outside inputs (the AxeBot's NetPC), which
+sends it down the real path; status gathers what each process reports about itself plus
+who is alive. The roles come from the run's network description (``network.json``).
 """
 
 from __future__ import annotations
@@ -11,13 +12,13 @@ import argparse
 import functools
 import json
 import re
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import msgpack
 
-from network import fleet, keys, runs
+from axebot import networks
+from network import keys, runs, topology as topologies
 from network.errors import UserError
 from network.rounding import rounded
 from network.run_client import QUERY_TIMEOUT_S, alive_roles, ask, connect
@@ -55,7 +56,9 @@ def run_goal(args: argparse.Namespace) -> int:
     robot = checked_robot(info, args.robot)
     with connect(info) as session:
         answer = send_goal(session, info, goal, robot)
-    whose = "the NetPC node" if robot_count(info) == 1 else f"robot {robot}'s NetPC node"
+    role = goal_role(info, robot)
+    node = networks.of_run(info.run_dir).split(role)[0]
+    whose = f"the {node} node" if robot_count(info) == 1 else f"robot {robot}'s {node} node ({role})"
     print(f"goal x={goal[0]:g} m, y={goal[1]:g} m, theta={goal[2]:g} rad sent by {whose} "
           f"at t={answer['t_virtual_ns'] / 1e9:.3f} s (run {info.run_id})")
     return 0
@@ -74,16 +77,26 @@ def checked_robot(info: runs.RunInfo, robot: int | None) -> int:
     return 1 if robot is None else robot
 
 
+def goal_role(info: runs.RunInfo, robot: int = 1) -> str:
+    """Robot ``robot``'s node that takes goals, by the run's network description."""
+    net = networks.of_run(info.run_dir)
+    node = topologies.goal_node(net)
+    if node is None:
+        raise UserError(f"run {info.run_id}: network {net.name} has no node that takes goals")
+    return net.role(node, robot)
+
+
 def send_goal(session: Any, info: runs.RunInfo, goal: tuple[float, float, float], robot: int = 1) -> dict[str, Any]:
-    """A validated goal to robot ``robot``'s NetPC node, which sends it down the real path; its
+    """A validated goal to robot ``robot``'s goal node, which sends it down the real path; its
     answer (``t_virtual_ns``: the instant it took effect), or a UserError saying why not."""
     request = {"cmd": "goal", "x_m": goal[0], "y_m": goal[1], "theta_rad": goal[2]}
-    replies = ask(session, keys.external_input(info.key_prefix, fleet.role("netpc", robot)), msgpack.packb(request))
+    role = goal_role(info, robot)
+    replies = ask(session, keys.external_input(info.key_prefix, role), msgpack.packb(request))
     if not replies:
-        raise UserError(f"run {info.run_id}: the NetPC node did not answer within {QUERY_TIMEOUT_S:.0f} s")
+        raise UserError(f"run {info.run_id}: the {role} node did not answer within {QUERY_TIMEOUT_S:.0f} s")
     answer = next(iter(replies.values()))
     if not answer.get("ok"):
-        raise UserError(f"the NetPC node refused the goal: {answer.get('error')}")
+        raise UserError(f"the {role} node refused the goal: {answer.get('error')}")
     return answer
 
 
@@ -106,14 +119,17 @@ def assemble_status(info: runs.RunInfo, alive: set[str], reports: dict[str, Any]
     n = robot_count(info)
     k = checked_robot(info, robot)
     hub = reports.get("hub", {})
-    roles = ("hub", *fleet.nodes(n)) if robot is None else ("hub", "plant", *(fleet.role(name, k) for name in
-                                                                              fleet.ROBOT_NODES))
+    net = networks.of_run(info.run_dir)
+    roles = ("hub", *net.roles(n)) if robot is None else ("hub", *net.shared_nodes,
+                                                          *(net.role(name, k) for name in net.robot_nodes))
     status = {
         "run_id": info.run_id,
         "run_dir": str(info.run_dir),
         "scenario": info.data.get("scenario"),
+        "network": net.name,
+        "layout": layout(net),
         "t_virtual_s": hub.get("t_virtual_s"),
-        **{key: value for key, value in _robot_view(reports, n, k).items() if key != "mode"},
+        **{key: value for key, value in _robot_view(net, reports, n, k).items() if key != "mode"},
         "socketcand": hub.get("socketcand") if k == 1 else _of_robot(hub, k).get("socketcand"),
         "uart_pty": info.data.get("uart_pty") if k == 1 else None,
         "nodes": {role: {"alive": role in alive, **reports.get(role, {})} for role in roles},
@@ -121,21 +137,34 @@ def assemble_status(info: runs.RunInfo, alive: set[str], reports: dict[str, Any]
     if n > 1:
         status["robot"] = k
         if robot is None:
-            status["robots"] = [{"robot": j, **_robot_view(reports, n, j)} for j in range(1, n + 1)]
+            status["robots"] = [{"robot": j, **_robot_view(net, reports, n, j)} for j in range(1, n + 1)]
     return rounded(status)
 
 
-def _robot_view(reports: dict[str, Any], n: int, k: int) -> dict[str, Any]:
-    """Robot ``k``'s pose (ground truth from the plant, odometry from its NetPC), goal, mode and bus."""
-    plant = reports.get("plant", {})
+def layout(net: topologies.Topology) -> dict[str, Any]:
+    """The network's shape as the live views need it: its shared nodes, the nodes each
+    robot has, the one whose firmware reads the world (its mode and tasks are the robot's)
+    and the one that takes goals (its odometry and goal are the robot's)."""
+    readers = net.readers()
+    return {"shared": list(net.shared_nodes), "per_robot": list(net.robot_nodes),
+            "firmware": readers[0] if readers else None, "agent": topologies.goal_node(net)}
+
+
+def _robot_view(net: topologies.Topology, reports: dict[str, Any], n: int, k: int) -> dict[str, Any]:
+    """Robot ``k``'s pose (ground truth from the world, odometry from its goal node), goal,
+    mode (of the node that reads the world) and first CAN bus."""
+    world = reports.get(net.passive, {}) if net.passive else {}
     if n > 1:
-        plant = next((r for r in plant.get("robots", []) if isinstance(r, dict) and r.get("robot") == k), {})
-    netpc = reports.get(fleet.role("netpc", k), {})
-    psoc = reports.get(fleet.role("psoc", k), {})
+        world = next((r for r in world.get("robots", []) if isinstance(r, dict) and r.get("robot") == k), {})
+    goal_node = topologies.goal_node(net)
+    agent = reports.get(net.role(goal_node, k), {}) if goal_node else {}
+    readers = net.readers()
+    firmware = reports.get(net.role(readers[0], k), {}) if readers else {}
     hub = reports.get("hub", {})
-    return {"ground_truth": _pose(plant.get("ground_truth")), "odometry": _pose(netpc.get("odometry")),
-            "goal": netpc.get("goal"), "mode": psoc.get("mode"),
-            "can": hub.get("can") if k == 1 else _of_robot(hub, k).get("can")}
+    bus = net.can[0].name if net.can else None
+    return {"ground_truth": _pose(world.get("ground_truth")), "odometry": _pose(agent.get("odometry")),
+            "goal": agent.get("goal"), "mode": firmware.get("mode"),
+            "can": (hub.get(bus) if k == 1 else _of_robot(hub, k).get(bus)) if bus else None}
 
 
 def _of_robot(hub: dict[str, Any], k: int) -> dict[str, Any]:
@@ -177,7 +206,7 @@ def format_status(status: dict[str, Any]) -> str:
         load = can.get("bus_load") or {}
         lines.append(f"  CAN bus       load {load.get('last_second', 0) * 100:.1f} % (last second), "
                      f"{can.get('frames', '?')} frames, {can.get('errors', 0)} errors")
-        names = dbc_frame_names()
+        names = dbc_frame_names(status["run_dir"])
         for can_id, entry in sorted((can.get("per_id") or {}).items()):
             period = entry.get("mean_period_ms")
             name = names.get(int(can_id, 16), "not in the DBC") if can_id.startswith("0x") else ""
@@ -187,7 +216,10 @@ def format_status(status: dict[str, Any]) -> str:
         for node, entry in sorted((can.get("nodes") or {}).items()):
             if node != "tools":
                 lines.append(f"    {node:<11} {entry['state']}, TEC {entry['tec']}, REC {entry['rec']}")
-    lines += _psoc_lines(status["nodes"].get(fleet.role("psoc", status.get("robot", 1)), {}))
+    for role, report in status["nodes"].items():
+        lines += _kernel_lines(role, report)
+        if isinstance(report.get("summary"), str):
+            lines.append(f"  {role:<13} {report['summary']}")
     for entry in status.get("robots", []):
         lines.append(f"  robot {entry['robot']:<7} {_fmt_pose(entry['ground_truth'])}  mode {entry.get('mode') or '?'}"
                      + (f"  goal {_fmt_pose(entry['goal'])}" if entry.get("goal") else ""))
@@ -204,26 +236,32 @@ def format_status(status: dict[str, Any]) -> str:
 
 
 @functools.cache
-def dbc_frame_names() -> dict[int, str]:
-    """Frame names by CAN ID, from the ``BO_`` lines of the DBC (package data).
+def dbc_frame_names(run_dir: str) -> dict[int, str]:
+    """Frame names by CAN ID, from the ``BO_`` lines of the DBCs of the run's first bus.
 
     Read with a regular expression, not cantools: ``axebot status`` stays a light
     command (cantools alone takes longer to import than the status query), and a
     ``BO_ <id> <name>:`` line is all a name needs.
     """
-    text = resources.files("network.can").joinpath("axebot.dbc").read_text()
-    return {int(m[1]) & 0x1FFFFFFF: m[2] for m in re.finditer(r"^BO_\s+(\d+)\s+(\w+)\s*:", text, re.MULTILINE)}
+    net = networks.of_run(Path(run_dir))
+    names = {}
+    for path in net.dbc_paths(net.can[0]) if net.can else []:
+        text = path.read_text() if path.exists() else ""
+        names.update({int(m[1]) & 0x1FFFFFFF: m[2]
+                      for m in re.finditer(r"^BO_\s+(\d+)\s+(\w+)\s*:", text, re.MULTILINE)})
+    return names
 
 
-def _psoc_lines(psoc: dict[str, Any]) -> list[str]:
-    """The firmware's mode with why it stopped, and each task's health: a deadline miss or a
+def _kernel_lines(role: str, report: dict[str, Any]) -> list[str]:
+    """A firmware's mode with why it stopped, and each task's health: a deadline miss or a
     lost release is what a user of a real-time controller looks for first."""
-    if "mode" not in psoc:
+    if "mode" not in report:
         return []
+    psoc = report
     mode = psoc["mode"]
     if psoc.get("stop_reason"):
         mode += f" ({psoc['stop_reason']})"
-    lines = [f"  PSoC          mode {mode}"]
+    lines = [f"  {role:<13} mode {mode}"]
     if psoc.get("last_rejection"):
         lines.append(f"  last refused  {psoc['last_rejection']}")
     tasks = psoc.get("tasks") or {}

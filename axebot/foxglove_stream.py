@@ -27,15 +27,15 @@ import json
 import math
 import re
 import warnings
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple
 
 import can
 import msgpack
 
+from axebot import networks
 from network import fleet
-from network.can import codec
+from network.can.dbc import DbcCodec, FrameError
 from network.errors import UserError
 from network.inputs_log import INPUTS_FILE, read_inputs
 from nodes.rtos.analysis import is_idle_task
@@ -253,12 +253,18 @@ TASK_STATE_SCHEMA = _json_schema("axebot.TaskState", {"task": {"type": "string"}
                                  "a PSoC task's FreeRTOS state from the kernel trace")
 
 
-@lru_cache(maxsize=None)
-def _can_signal_schema(name: str) -> tuple[str, str, bytes, str]:
+def _can_signal_schema(codec: DbcCodec, name: str) -> tuple[str, str, bytes, str]:
     spec = codec.database().get_message_by_name(name)
+    files = ", ".join(p.name for p in codec.paths)
     return _json_schema(f"axebot.can.{name}", {
         s.name: {"type": "number", "description": s.unit or ""} for s in spec.signals},
-        f"CAN 0x{spec.frame_id:03X} {name} decoded by network/can/axebot.dbc")
+        f"CAN 0x{spec.frame_id:03X} {name} decoded by {files}")
+
+
+def run_codec(run_dir: Path) -> DbcCodec:
+    """The DBCs of the run's network's first CAN bus, as one codec (what can.log is decoded by)."""
+    net = networks.of_run(run_dir)
+    return DbcCodec(*(net.dbc_paths(net.can[0]) if net.can else ()))
 
 
 class _Robot:
@@ -315,6 +321,8 @@ class RunStream:
         from nodes.psoc.config import load_psoc_config
         self.pwm_period = load_psoc_config(self.scenario).peripherals.pwm_period_counts
         self.can_epoch_ns = can_log_epoch_ns(self.scenario)
+        self.codec = run_codec(self.run_dir)
+        self._schemas: dict[str, tuple] = {}
         self.channels: dict[str, Channel] = {}
         self.robots = [_Robot(self.run_dir, self.scenario, k)
                        for k in range(1, fleet.robot_count(self.scenario) + 1)]
@@ -431,8 +439,8 @@ class RunStream:
             stamp, msg = parsed
             t = ns_of_decimal(stamp) - self.can_epoch_ns
             try:
-                name, signals = codec.decode(msg)
-            except codec.FrameError:
+                name, signals = self.codec.decode(msg)
+            except FrameError:
                 name, signals = "", None
             width = 8 if msg.is_extended_id or msg.is_error_frame else 3
             emit(t, "/can/frames", _json({
@@ -440,7 +448,9 @@ class RunStream:
                 "remote": msg.is_remote_frame, "error": msg.is_error_frame, "dlc": msg.dlc,
                 "data": bytes(msg.data).hex().upper(), "name": name}))
             if signals is not None:
-                emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), _can_signal_schema(name))
+                if name not in self._schemas:
+                    self._schemas[name] = _can_signal_schema(self.codec, name)
+                emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), self._schemas[name])
                 if name == "Ranges":
                     self._rays(r, emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
 

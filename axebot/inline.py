@@ -1,57 +1,44 @@
 """One process, no Zenoh: the same hub logic and participants, for batch runs and tests.
 
 ``InlineRun(scenario, run_dir, duration_s).run()`` writes the same files as ``axebot
-up`` would (telemetry, ground truth, CAN log, PSoC trace) and, for the same
-scenario and seed, the same bytes.
+up`` would (telemetry, ground truth, CAN log, traces) and, for the same scenario and
+seed, the same bytes.
 """
 
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
+from axebot import networks
 from network import fleet
-from network.can.recorder import BusRecorder
-from network.conductor import Conductor, ConductorConfig, Pacer, run_settings
-from network.host import InlineTransport
-from network.media import Media
-from network.participant import run_file
+from network.conductor import run_settings
 from network.errors import ConfigError
+from network.host import InlineTransport
+from network.hub_core import HubCore
+from network.media import Media
 from network.rounding import rounded
 from network.scenario import check_keys, section
-from nodes.mbed.gateway import MbedGateway
-from nodes.netpc.agent import NetpcAgent
-from nodes.psoc.node import PsocNode
-from plant.participant import PlantNode
+from network.topology import Topology, build_all, check_types
+
+GENERIC_SECTIONS = ("name", "description", "run", "mission", "report", "replay_of", "fleet", "network")
 
 
-ROBOT_NODE_TYPES = {"psoc": PsocNode, "mbed": MbedGateway, "netpc": NetpcAgent}
-
-
-def build_participants(scenario: dict[str, Any], run_dir: Path | None) -> list:
-    """The plant, then each robot's PSoC, mbed and NetPC: the conductor's order."""
-    robots = range(1, fleet.robot_count(scenario) + 1)
-    return [PlantNode(scenario, run_dir), *(fleet.build_node(ROBOT_NODE_TYPES[name], name, scenario, run_dir, k)
-                                            for k in robots for name in fleet.ROBOT_NODES)]
-
-
-SCENARIO_SECTIONS = ("name", "description", "run", "can", "ethernet", "mbed", "psoc", "plant", "mission", "report",
-                     "replay_of", "fleet")
-
-
-def check_scenario(scenario: dict[str, Any]) -> None:
+def check_scenario(scenario: dict[str, Any], topology: Topology | None = None) -> None:
     """Build every model once, so a bad scenario is refused before any process starts."""
-    import tempfile
+    topology = topology or networks.of_scenario(scenario)
     if "task" in scenario and "kernel" in scenario:
         raise ConfigError(f"{scenario.get('name')}: a task set for the kernel alone; run it with "
                           "'axebot schedule FILE', not 'axebot up'")
-    check_keys(scenario, SCENARIO_SECTIONS, "scenario")
+    check_types(topology)
+    check_keys(scenario, (*GENERIC_SECTIONS, *topology.scenario_sections()), "scenario")
     check_keys(section(scenario, "report"), ("transient_s",), "report")
-    fleet.check(scenario)
+    fleet.check(scenario, topology.fleet_keys())
     with tempfile.TemporaryDirectory() as tmp:
-        Media(scenario, run_settings(scenario)["seed"])
-        for participant in build_participants(scenario, Path(tmp)):
+        Media(topology, scenario, run_settings(scenario)["seed"])
+        for participant in build_all(topology, scenario, Path(tmp)):
             participant.close()
 
 
@@ -65,20 +52,19 @@ class InlineRun:
     """
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path, duration_s: float | None,
-                 speed: float | None = None, warn: Callable[[str], None] | None = None) -> None:
+                 speed: float | None = None, warn: Callable[[str], None] | None = None,
+                 topology: Topology | None = None) -> None:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+        self.topology = topology or networks.of_scenario(scenario)
+        self.topology.write(run_dir)
         self.run_dir = run_dir
-        settings = run_settings(scenario)
-        self.recorders = [BusRecorder(run_file(fleet.robot_dir(run_dir, k), "can.log"), epoch_s=settings["epoch_s"])
-                          for k in range(1, fleet.robot_count(scenario) + 1)]
-        self.media = Media(scenario, settings["seed"],
-                           on_can_frame=lambda msg, sender, robot: self.recorders[robot - 1].record(msg))
-        built = build_participants(scenario, run_dir)
+        built = build_all(self.topology, scenario, run_dir)
         self.participants = {p.role: p for p in built}
         self.transport = InlineTransport(built)
         end_ns = None if duration_s is None else int(round(duration_s * 1e9))
-        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns), Pacer(speed, warn))
+        self.core = HubCore(self.topology, scenario, run_dir, self.transport, end_ns, speed, warn)
+        self.media, self.conductor = self.core.media, self.core.conductor
 
     def run(self, should_stop: Callable[[], bool] = lambda: False) -> dict[str, Any]:
         """Run to the end (or until ``should_stop()``), close every file, write
@@ -102,5 +88,4 @@ class InlineRun:
 
     def close(self) -> None:
         self.transport.close()
-        for recorder in self.recorders:
-            recorder.close()
+        self.core.close()

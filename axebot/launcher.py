@@ -1,9 +1,10 @@
-"""``axebot up``: start hub, plant, psoc, mbed and netpc; stop them all cleanly.
+"""``axebot up``: start the hub and every node of the network; stop them all cleanly.
 
 Each role is its own ``python -m ...`` process in its own session (so a Ctrl-C in
 the terminal reaches only the launcher, which then stops the others in order),
 with stdout and stderr in ``<run-dir>/logs/<role>.log``. Readiness is the
-liveliness token each process declares once it can take part.
+liveliness token each process declares once it can take part. The nodes are the
+network description's (``--network``, the scenario's ``network`` key, or AxeBot's).
 """
 
 from __future__ import annotations
@@ -23,21 +24,18 @@ from typing import Any
 
 import zenoh
 
-from axebot import foxglove_live, hosts
+from axebot import foxglove_live, hosts, networks
 from network import access, fleet, keys, runs, scenario as scenarios, zenoh_config
+from network import topology as topology_of
+from network.topology import Topology, check_types
 from network.errors import ConfigError, UserError
 from network.liveliness import AliveRoles
 from network.conductor import run_settings
 from network.hub import parse_speed
 from network.inputs_log import INPUTS_FILE, as_scenario_steps, read_inputs
 
-ROLE_MODULES = {
-    "hub": "network.hub",
-    "plant": "plant",
-    "psoc": "nodes.psoc",
-    "mbed": "nodes.mbed",
-    "netpc": "nodes.netpc",
-}
+HUB_MODULE = "network.hub"
+NODE_MODULE = "network.node_process"
 READY_TIMEOUT_S = 60.0
 STOP_GRACE_S = 2.5
 ORDERLY_STOP_S = 2.0
@@ -45,18 +43,21 @@ LOG_TAIL_LINES = 15
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("up", help="start the whole network (hub, plant, psoc, mbed, netpc)",
-                              description="Start the five processes of the emulated AxeBot network.")
+    p = subparsers.add_parser("up", help="start the whole network (the hub and every node)",
+                              description="Start the processes of an emulated network: the hub and each node "
+                                          "of its description (AxeBot's unless --network or the scenario names "
+                                          "another).")
     p.add_argument("--scenario", default="idle",
                    help=f"built-in name ({', '.join(scenarios.builtin_names())}) or a TOML file")
+    add_network_argument(p)
     p.add_argument("--speed", default="1", help="virtual seconds per wall second, or 'max' (default 1)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many virtual seconds and print a summary")
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<run-id>")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's [run] seed")
     p.add_argument("--robots", type=int, default=None, metavar="N",
-                   help=f"a fleet of N robots (1..{fleet.MAX_ROBOTS}) in one arena, each with its own PSoC, mbed "
-                        "and NetPC, CAN bus and Ethernet link (default: the scenario's [fleet] robots, else 1)")
+                   help=f"a fleet of N robots (1..{fleet.MAX_ROBOTS}) in one arena, each with its own nodes, CAN "
+                        "buses and Ethernet links (default: the scenario's [fleet] robots, else 1)")
     p.add_argument("--json", action="store_true", help="end with one JSON summary object on stdout")
     p.add_argument("--vcan", metavar="IFACE", default=None,
                    help="optional: mirror the bus onto a kernel SocketCAN interface (e.g. vcan0) in real-time runs")
@@ -84,23 +85,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_replay)
 
 
+def add_network_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--network", default=None, metavar="NAME|FILE",
+                        help=f"the network to emulate: a built-in ({', '.join(networks.builtin_names())}) or a "
+                             f"description file (default: the scenario's network key, else {networks.DEFAULT}; "
+                             "'axebot networks' lists them)")
+
+
 def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
-    """The scenario of ``run_dir`` with its logged inputs as mission steps, and its end time."""
+    """The scenario of ``run_dir`` with its logged inputs as mission steps and bus faults,
+    and its end time."""
     scenario = runs.read_json_object(run_dir / "scenario.json", "scenario")
     stats = runs.read_json_object(run_dir / "hub_stats.json", "hub statistics")
     end_s = stats.get("t_virtual_s")
     if isinstance(end_s, bool) or not isinstance(end_s, (int, float)) or not end_s > 0:
         raise UserError(f"{run_dir / 'hub_stats.json'}: t_virtual_s must be a positive number of seconds")
-    mission, faults = as_scenario_steps(read_inputs(run_dir / INPUTS_FILE))
+    net = networks.of_run(run_dir)
+    goal_node = topology_of.goal_node(net)
+    check = None if goal_node is None else (lambda step: net.node(goal_node).cls.check_scenario({"mission": [step]}))
+    mission, faults = as_scenario_steps(read_inputs(run_dir / INPUTS_FILE, check))
     if not isinstance(scenario.get("mission", []), list):
         raise UserError(f"{run_dir / 'scenario.json'}: mission must be a list of steps")
     scenario["mission"] = list(scenario.get("mission", [])) + mission
-    if faults:
-        can = scenario.setdefault("can", {})
-        table = can.setdefault("faults", {}) if isinstance(can, dict) else None
+    buses = [bus.name for bus in net.can]
+    for fault in faults:
+        bus = fault.pop("bus", buses[0] if buses else None)
+        if bus not in buses:
+            raise UserError(f"{run_dir / INPUTS_FILE}: a fault on bus {bus!r}, which the run's network does not have")
+        section = scenario.setdefault(bus, {})
+        table = section.setdefault("faults", {}) if isinstance(section, dict) else None
         if not isinstance(table, dict):
-            raise UserError(f"{run_dir / 'scenario.json'}: can.faults must be a table")
-        table["injected"] = list(table.get("injected", [])) + faults
+            raise UserError(f"{run_dir / 'scenario.json'}: {bus}.faults must be a table")
+        table["injected"] = list(table.get("injected", [])) + [fault]
     scenario["replay_of"] = str(run_dir)
     return scenario, float(end_s)
 
@@ -108,19 +124,20 @@ def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
 def run_replay(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     scenario, duration = replay_scenario(args.run)
-    check_scenario_at_the_edge(scenario)
+    topology = networks.of_run(args.run)
+    check_scenario_at_the_edge(scenario, topology)
     run_id = runs.new_run_id()
-    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario, topology)
     if args.inline:
-        return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json)
-    return Processes(run_dir, run_id, scenario, speed, duration).run(json_summary=args.json)
+        return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json, topology)
+    return Processes(run_dir, run_id, scenario, speed, duration, topology=topology).run(json_summary=args.json)
 
 
 def run(args: argparse.Namespace) -> int:
     speed = _speed(args.speed)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration {args.duration}: must be a positive number of virtual seconds")
-    scenario = load_checked_scenario(args.scenario, args.seed, args.robots)
+    scenario, topology = load_checked_scenario(args.scenario, args.seed, args.robots, args.network)
     duration = args.duration if args.duration is not None else scenario.get("run", {}).get("duration_s")
     if duration is None and speed is None:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
@@ -145,32 +162,33 @@ def run(args: argparse.Namespace) -> int:
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise UserError(f"--foxglove {args.foxglove}: a TCP port is 0..65535 (0 picks a free one)")
     run_id = runs.new_run_id()
-    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario)
+    run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario, topology)
     hosts.prepare_tls(run_dir, args)
     with foxglove_live.serving(run_dir, args.foxglove, json_output=args.json):
         if args.inline:
-            return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json)
-        network = Processes(run_dir, run_id, scenario, speed, duration, vcan=args.vcan, listen=listen)
+            return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json, topology)
+        network = Processes(run_dir, run_id, scenario, speed, duration, vcan=args.vcan, listen=listen,
+                            topology=topology)
         network.view = args.view
         return network.run(json_summary=args.json)
 
 
 def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: float | None,
-                   duration: float, json_summary: bool) -> int:
+                   duration: float, json_summary: bool, topology: Topology) -> int:
     """``axebot up --inline``: the network in this process; Ctrl-C ends it at one instant."""
     from axebot.inline import InlineRun
     say = (lambda *a: print(*a, file=sys.stderr)) if json_summary else print
     runs.write_run(run_dir, {"run_id": run_id, "state": "running", "launcher_pid": os.getpid(), "mode": "inline",
                              "router": None, "key_prefix": None, "scenario": scenario.get("name"),
                              "speed": speed or "max", "duration_s": duration, "socketcand": None, "uart_pty": None,
-                             "robots": fleet.robot_count(scenario)})
-    say(f"axebot: inline run {run_id} ({scenario.get('name')}, speed {'max' if speed is None else speed}, "
+                             "robots": fleet.robot_count(scenario), "network": topology.name})
+    say(f"axebot: inline run {run_id} ({_named(scenario, topology)}, speed {'max' if speed is None else speed}, "
         f"{duration:g} s virtual) in {run_dir}")
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = InlineRun(scenario, run_dir, duration, speed,
-                          warn=lambda msg: print(f"axebot: {msg}", file=sys.stderr)).run(should_stop=stop.is_set)
+        stats = InlineRun(scenario, run_dir, duration, speed, warn=lambda msg: print(f"axebot: {msg}", file=sys.stderr),
+                          topology=topology).run(should_stop=stop.is_set)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -182,36 +200,45 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
     return 0
 
 
-def load_checked_scenario(name: str, seed: int | None, robots: int | None = None) -> dict[str, Any]:
-    """The merged scenario, refused here with one clear line if any node would refuse it."""
+def _named(scenario: dict[str, Any], topology: Topology) -> str:
+    """How a run is announced: its scenario, and its network when that is not the default."""
+    name = str(scenario.get("name"))
+    return name if topology.name == networks.DEFAULT else f"{name} on network {topology.name}"
+
+
+def load_checked_scenario(name: str, seed: int | None, robots: int | None = None,
+                          network: str | None = None) -> tuple[dict[str, Any], Topology]:
+    """The merged scenario and the network it runs on, refused here with one clear line if
+    any node would refuse them."""
     scenario = scenarios.load(name)
+    topology = networks.of_scenario(scenario, network)
     if seed is not None:
         scenario.setdefault("run", {})["seed"] = seed
     if robots is not None:
         if not 1 <= robots <= fleet.MAX_ROBOTS:
             raise UserError(f"--robots {robots}: a fleet has 1..{fleet.MAX_ROBOTS} robots")
         scenario = fleet.with_robots(scenario, robots)
-    check_scenario_at_the_edge(scenario)
-    return scenario
+    check_scenario_at_the_edge(scenario, topology)
+    return scenario, topology
 
 
-def check_scenario_at_the_edge(scenario: dict[str, Any]) -> None:
+def check_scenario_at_the_edge(scenario: dict[str, Any], topology: Topology | None = None) -> None:
     """Every model built once (``check_scenario``), its refusal as one ConfigError line.
 
-    The mission and the NetPC's avoidance are checked first: the NetPC is built last, and a
-    failure after the other nodes opened their CAN buses would add python-can's shutdown
+    Each node type's own cheap checks (``Participant.check_scenario``) come first: a
+    failure after other nodes opened their CAN buses would add python-can's shutdown
     warnings to the line.
     The models' own ValueErrors (a seed < 0, a CAN tx_order) are worded for a user.
     """
     from axebot.inline import check_scenario
-    from nodes.netpc.agent import parse_mission
-    from nodes.netpc.avoidance import read_params
 
     name = scenario.get("name", "scenario")
     try:
-        parse_mission(scenario)
-        read_params(scenario)
-        check_scenario(scenario)
+        topology = topology or networks.of_scenario(scenario)
+        check_types(topology)
+        for spec in topology.nodes:
+            spec.cls.check_scenario(scenario)
+        check_scenario(scenario, topology)
     except UserError:
         raise
     except ValueError as err:
@@ -221,10 +248,11 @@ def check_scenario_at_the_edge(scenario: dict[str, Any]) -> None:
                           "check the values you changed") from None
 
 
-def prepare_run_dir(run_dir: Path, scenario: dict[str, Any]) -> Path:
+def prepare_run_dir(run_dir: Path, scenario: dict[str, Any], topology: Topology) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+    topology.write(run_dir)
     access.create(run_dir)
     return run_dir
 
@@ -235,6 +263,7 @@ def register_prepare(subparsers: argparse._SubParsersAction) -> None:
         "Create a run directory (scenario.json, run.json) without starting anything; each process "
         "is then started with its own command line, as compose.yaml does."))
     p.add_argument("--scenario", default="idle")
+    add_network_argument(p)
     p.add_argument("--run-dir", type=Path, required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--router", required=True, help="tcp/127.0.0.1:<port> the hub will listen on")
@@ -250,15 +279,15 @@ def run_prepare(args: argparse.Namespace) -> int:
         raise UserError(f"--router {args.router}: the hub's own endpoint is tcp/127.0.0.1:<port>; "
                         "name the ones for other hosts with --listen tls/ADDR:PORT")
     listen = hosts.checked(args)
-    scenario = load_checked_scenario(args.scenario, args.seed, args.robots)
-    run_dir = prepare_run_dir(args.run_dir, scenario)
+    scenario, topology = load_checked_scenario(args.scenario, args.seed, args.robots, args.network)
+    run_dir = prepare_run_dir(args.run_dir, scenario, topology)
     hosts.prepare_tls(run_dir, args)
     # no launcher watches a prepared run: it is live while its state says so
     runs.write_run(run_dir, {"run_id": args.run_id, "state": "running", "launcher_pid": None,
                              "router": args.router, "listen": listen, "key_prefix": keys.prefix(args.run_id),
                              "scenario": scenario.get("name"), "speed": None, "duration_s": None,
                              "socketcand": {"host": "127.0.0.1", "port": args.socketcand_port, "channel": "can0"},
-                             "uart_pty": None, "robots": fleet.robot_count(scenario)})
+                             "uart_pty": None, "robots": fleet.robot_count(scenario), "network": topology.name})
     print(f"prepared {run_dir} for run {args.run_id}")
     return 0
 
@@ -292,11 +321,13 @@ def free_loopback_port() -> int:
 
 
 class Processes:
-    """The five processes of a distributed run, started, supervised and stopped by pid."""
+    """The processes of a distributed run (the hub and every node), started, supervised
+    and stopped by pid."""
 
     def __init__(self, run_dir: Path, run_id: str, scenario: dict[str, Any],
                  speed: float | None, duration: float | None, vcan: str | None = None,
-                 hold: bool = False, listen: list[str] | None = None) -> None:
+                 hold: bool = False, listen: list[str] | None = None, topology: Topology | None = None) -> None:
+        self.topology = topology or networks.of_scenario(scenario)
         self.run_dir = run_dir
         self.listen = list(listen or [])
         self.vcan = vcan
@@ -309,7 +340,7 @@ class Processes:
         self.router = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.socketcand = {"host": "127.0.0.1", "port": free_loopback_port(), "channel": "can0"}
         self.procs: dict[str, subprocess.Popen] = {}
-        self.nodes = fleet.nodes(fleet.robot_count(scenario))   # the hub's participants
+        self.nodes = self.topology.roles(fleet.robot_count(scenario))   # the hub's participants
         self.lost: set[str] = set()           # nodes that died while the run went on
         self._signal: int | None = None
         self._wake = threading.Event()
@@ -317,9 +348,9 @@ class Processes:
 
     # --- processes -------------------------------------------------------------
     def _command(self, role: str) -> list[str]:
-        name, robot = fleet.split(role)
-        cmd = [sys.executable, "-m", ROLE_MODULES[name], "--role", name, "--run-dir", str(self.run_dir),
-               "--router", self.router, "--key-prefix", self.prefix]
+        name, robot = self.topology.split(role)
+        cmd = [sys.executable, "-m", HUB_MODULE if role == "hub" else NODE_MODULE, "--role", name,
+               "--run-dir", str(self.run_dir), "--router", self.router, "--key-prefix", self.prefix]
         if robot > 1:
             cmd += ["--robot", str(robot)]
         if role == "hub":
@@ -339,7 +370,7 @@ class Processes:
     def ready_timeout_s(self) -> float:
         """How long the nodes may take to start: a fleet's 3N + 1 processes start at once and
         share the machine's cores, so the time grows with them (one robot: READY_TIMEOUT_S)."""
-        return READY_TIMEOUT_S * max(1.0, len(self.nodes) / len(fleet.nodes(1)))
+        return READY_TIMEOUT_S * max(1.0, len(self.nodes) / len(self.topology.roles(1)))
 
     def _spawn(self, role: str) -> None:
         log = open(self.run_dir / "logs" / f"{role}.log", "ab")
@@ -393,7 +424,7 @@ class Processes:
                                       "router": self.router, "listen": self.listen, "key_prefix": self.prefix,
                                       "scenario": self.scenario.get("name"), "speed": self.speed or "max",
                                       "duration_s": self.duration, "socketcand": self.socketcand, "uart_pty": None,
-                                      "robots": fleet.robot_count(self.scenario)})
+                                      "robots": fleet.robot_count(self.scenario), "network": self.topology.name})
         self._spawn("hub")
         if not self._wait_listening():
             if self._signal is not None:
@@ -421,14 +452,15 @@ class Processes:
             return watcher
         with watcher:
             info = runs.read_run(self.run_dir).data
-            say(f"axebot: run {self.run_id} up ({self.scenario.get('name')}, "
+            say(f"axebot: run {self.run_id} up ({_named(self.scenario, self.topology)}, "
                 f"speed {'max' if self.speed is None else self.speed}"
                 f"{'' if self.duration is None else f', {self.duration:g} s virtual'})")
             say(f"  run directory  {self.run_dir}")
             robots = fleet.robot_count(self.scenario)
             if robots > 1:
-                say(f"  fleet          {robots} robots: robot K's nodes are psocK, mbedK, netpcK (robot 1: psoc, "
-                    "mbed, netpc), its files in robotK/; axebot goal/status --robot K")
+                names = self.topology.robot_nodes
+                say(f"  fleet          {robots} robots: robot K's nodes are {', '.join(n + 'K' for n in names)} "
+                    f"(robot 1: {', '.join(names)}), its files in robotK/; axebot goal/status --robot K")
             say(f"  logs           {self.run_dir / 'logs'}/<role>.log")
             if info.get("socketcand"):
                 sc = info["socketcand"]
@@ -484,7 +516,7 @@ class Processes:
                 if role == "hub" or role in self.lost or ended:
                     continue
                 code = self.procs[role].returncode
-                if stop_on_loss or role == "plant":
+                if stop_on_loss or role == self.topology.passive:
                     return self._fail(role, f"exited with code {code}" if code else "left the run before it ended",
                                       say)
                 self.lost.add(role)

@@ -1,11 +1,11 @@
 """The terminal of ``axebot up`` while the run goes: what is happening, at a glance.
 
 On a terminal, a Rich panel redrawn in place: virtual time, real-time factor and lag,
-pose and goal, the PSoC's mode (with the watchdog's or a stop's reason), each node's
+pose and goal, the firmware's mode (with the watchdog's or a stop's reason), each node's
 health, the CAN bus load, deadline misses, and for a ``--duration`` run a progress bar
 with the expected end. A fleet's panel has one row per robot instead (its pose, goal,
-mode, the health of its PSoC, mbed and NetPC, and its own bus's load) under the world's
-nodes, the hub and the plant. When stdout is not a terminal (a pipe, a log file, CI)
+mode, the health of its own nodes, and its own bus's load) under the world's
+nodes: the hub and the shared ones (a plant). When stdout is not a terminal (a pipe, a log file, CI)
 the same facts come as one plain line every ``PLAIN_EVERY_S`` of wall time, so a log
 stays readable and greppable. Everything comes from :class:`axebot.status_feed.StatusFeed`.
 """
@@ -23,13 +23,11 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
-from axebot.fleet_status import health, mode_text, robot_numbers, robot_status
+from axebot.fleet_status import health, layout, mode_text, robot_numbers, robot_roles, robot_status
 from axebot.status_feed import StatusFeed
 from network import fleet
 
 PLAIN_EVERY_S = 10.0
-WORLD_ROLES = ("hub", "plant")
-ROLES = (*WORLD_ROLES, *fleet.ROBOT_NODES)
 
 
 def _pose(p: dict[str, Any] | None) -> str:
@@ -45,19 +43,21 @@ def facts(status: dict[str, Any], duration_s: float | None, wall_now: float | No
     rtf = hub.get("real_time_factor")
     numbers = robot_numbers(status)
     robots = [_robot_facts(status, k) for k in numbers]
+    world = ("hub", *layout(status)["shared"])
     one = robots[0]
     out: dict[str, Any] = {
         "t": t, "rtf": rtf, "lag_ms": hub.get("lag_ms"), "speed": hub.get("speed"),
         "pose": one["pose"], "goal": one["goal"], "mode": one["mode"],
-        "health": {role: health(status, role) for role in ROLES},
+        "health": {role: health(status, role) for role in (*world, *robot_roles(status, 1))},
         "bus_load": one["bus_load"], "misses": one["misses"],
         "robots": None, "fraction": None, "remaining_wall_s": None,
     }
     if len(numbers) > 1:
         # the robots' own nodes are on their rows; a task's misses name their PSoC
         out["robots"] = robots
-        out["health"] = {role: health(status, role) for role in WORLD_ROLES}
-        out["misses"] = {f"{fleet.role('psoc', r['robot'])} {name}": n
+        out["health"] = {role: health(status, role) for role in world}
+        firmware = layout(status)["firmware"] or "firmware"
+        out["misses"] = {f"{fleet.role(firmware, r['robot'])} {name}": n
                          for r in robots for name, n in r["misses"].items()}
     if duration_s and t is not None:
         out["fraction"] = min(1.0, t / duration_s)
@@ -69,11 +69,12 @@ def facts(status: dict[str, Any], duration_s: float | None, wall_now: float | No
 
 def _robot_facts(status: dict[str, Any], k: int) -> dict[str, Any]:
     r = robot_status(status, k)
-    return {"robot": k, "pose": r["ground_truth"], "goal": r["goal"], "mode": mode_text(r["psoc"]),
-            "bare_mode": r["psoc"].get("mode") or "-", "stop_reason": r["psoc"].get("stop_reason"),
-            "health": {name: health(status, fleet.role(name, k)) for name in fleet.ROBOT_NODES},
+    firmware = r["firmware"]
+    return {"robot": k, "pose": r["ground_truth"], "goal": r["goal"], "mode": mode_text(firmware),
+            "bare_mode": firmware.get("mode") or "-", "stop_reason": firmware.get("stop_reason"),
+            "health": {name: health(status, fleet.role(name, k)) for name in r["nodes"]},
             "bus_load": (r["can"].get("bus_load") or {}).get("last_second"),
-            "misses": {name: task["deadline_misses"] for name, task in (r["psoc"].get("tasks") or {}).items()
+            "misses": {name: task["deadline_misses"] for name, task in (firmware.get("tasks") or {}).items()
                        if task.get("deadline_misses")}}
 
 
@@ -108,7 +109,7 @@ def panel(f: dict[str, Any], duration_s: float | None, title: str) -> Group:
     if f["robots"] is None:
         table.add_row("pose", _pose(f["pose"]))
         table.add_row("goal", _pose(f["goal"]))
-        table.add_row("PSoC mode", _mode(f["mode"]))
+        table.add_row("mode", _mode(f["mode"]))
     table.add_row("nodes", _health(f["health"]))
     if f["robots"] is None:
         table.add_row("CAN bus load", "-" if f["bus_load"] is None else f"{100 * f['bus_load']:.1f} % (last second)")

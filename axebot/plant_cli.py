@@ -33,7 +33,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--duration", type=float, default=2.0, metavar="S",
                         help="simulated seconds (default 2)")
     parser.add_argument("--scenario", default=None, metavar="NAME",
-                        help="scenario name or TOML file (default: network/scenarios/base/plant.toml)")
+                        help="scenario name or TOML file (default: axebot/scenarios/base/plant.toml)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="FILE", default=None,

@@ -25,7 +25,7 @@ as data, measure every task from the kernel trace and print the measured respons
 times beside the response-time-analysis (RTA) bound.
 
 Default duration: two hyperperiods of the periodic tasks after the last offset, at
-least 1 s and at most 60 s. network/scenarios/table2.toml (the paper's Table 2) is a
+least 1 s and at most 60 s. axebot/scenarios/table2.toml (the paper's Table 2) is a
 complete example; the file format follows.
 """
 

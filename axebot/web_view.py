@@ -319,7 +319,7 @@ class WebView:
         hub = nodes.get("hub", {})
         robots = [self._robot(robot_status(status, k), paths[k]) for k in range(1, self.robots + 1)]
         chosen = robot_status(status, robot)
-        psoc = chosen["psoc"]
+        psoc = chosen["firmware"]
         tasks = psoc.get("tasks") or {}
         return {
             "run_id": status.get("run_id"), "t_virtual_s": status.get("t_virtual_s"),
@@ -342,8 +342,8 @@ class WebView:
     def _robot(self, r: dict[str, Any], path: list[tuple[float, float]]) -> dict[str, Any]:
         """What the arena shows of one robot."""
         pose = r["ground_truth"]
-        raws = r["netpc"].get("ranges_raw") or r["psoc"].get("ranges_raw") or []
-        return {"robot": r["robot"], "pose": pose, "goal": r["goal"], "mode": r["psoc"].get("mode"),
+        raws = r["agent"].get("ranges_raw") or r["firmware"].get("ranges_raw") or []
+        return {"robot": r["robot"], "pose": pose, "goal": r["goal"], "mode": r["firmware"].get("mode"),
                 "rays": rays(pose, raws, self.scenario) if pose else [], "path": path}
 
     def _failure(self) -> dict[str, Any] | None:

@@ -49,6 +49,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 from axebot.launcher import end_by_pid  # noqa: E402
+from axebot.networks import resolve  # noqa: E402
 from network import fleet  # noqa: E402
 
 MODES = ("inline", "one_host", "namespaces")
@@ -70,8 +71,11 @@ def scenario_text(n: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+AXEBOT = resolve("axebot")
+
+
 def kind(role: str) -> str:
-    return fleet.split(role)[0]
+    return AXEBOT.split(role)[0]
 
 
 # ---------------------------------------------------------------- inline
@@ -80,7 +84,7 @@ def inline_child(scenario_file: str, run_dir: str, seconds: float) -> int:
     windows and the conductor's planning are timed in wall and in CPU (thread) seconds."""
     from axebot.inline import InlineRun
     from axebot.launcher import load_checked_scenario
-    scenario = load_checked_scenario(scenario_file, None)
+    scenario, _ = load_checked_scenario(scenario_file, None)
     run = InlineRun(scenario, Path(run_dir), seconds)
     wall: dict[str, float] = {}
     cpu: dict[str, float] = {}
@@ -202,8 +206,8 @@ class FleetRun:
                             "--attach-timeout", "300"], "hub")     # 26 processes starting on 2 cores
         self._spawn("plant", [py, "-m", "plant", "--role", "plant", *run, "--router", self.router], "hub")
         for k in range(1, self.n + 1):
-            for name in fleet.ROBOT_NODES:
-                self._spawn(fleet.role(name, k), [py, "-m", f"nodes.{name}", "--role", name, "--robot", str(k), *run,
+            for name in AXEBOT.robot_nodes:
+                self._spawn(fleet.role(name, k), [py, "-m", "network.node_process", "--role", name, "--robot", str(k), *run,
                                                   "--router", self.remote or self.router], f"robot{k}")
 
     def cpu(self) -> dict[str, float | None]:

@@ -23,7 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from network.roles import NODES
+from axebot.networks import resolve
+
+NODES = resolve("axebot").roles()
 
 AXEBOT = str(Path(sys.executable).parent / "axebot")
 

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_plant.py [--seconds 60] [--repeat 5] [--json]
 
-Three loads, each from rest with the default scenario (network/scenarios/base/plant.toml):
+Three loads, each from rest with the default scenario (axebot/scenarios/base/plant.toml):
 
 * free      one advance_to() over the whole run (the integration loop alone);
 * windows   advance_to() every 1 ms window with new duties each 10 ms (how the

@@ -1,6 +1,6 @@
 """RTOS kernel speed: kernel events per wall second, and 60 virtual s of Table 2.
 
-The task set is the paper's Table 2 as shipped in ``network/scenarios/table2.toml`` (kinematic
+The task set is the paper's Table 2 as shipped in ``axebot/scenarios/table2.toml`` (kinematic
 P3 released every 50 ms by a timer ISR through a binary semaphore, motor P2 every
 10 ms, the self-suspending GP2D02 task P3, compass and accelerometer P1, UART P0),
 run by the kernel alone, with its documented execution costs; once with the kernel's

@@ -7,7 +7,7 @@ router's user/password dictionary. The hub's router admits only those users, and
 access-control list (``acl``) lets each one put and declare only its own keys: the
 hub alone grants (its own session is the router, so it needs no rule); a node
 answers only on its own ``done`` and ``status`` keys and holds only its own
-liveliness token; tools may only ask (status, the NetPC's input, CAN faults) and
+liveliness token; tools may only ask (status, the input of a node that takes inputs, CAN faults) and
 watch liveliness. Everything else is denied. A process without the run's
 credentials cannot even connect. A relay (network/relay.py, a router between sites) has
 its own user; the hub lets it carry what any node or tool behind it may, and the relay
@@ -21,9 +21,8 @@ import os
 import secrets
 from pathlib import Path
 
-from network.errors import UserError
-from network import fleet
-from network.roles import NODES
+from network import fleet, topology
+from network.errors import ConfigError, UserError
 
 TOOLS = "tools"
 RELAY = "relay"
@@ -31,19 +30,24 @@ CREDENTIALS_DIR = "credentials"
 DICTIONARY_FILE = "router_users.txt"
 
 
-def run_nodes(run_dir: Path) -> tuple[str, ...]:
-    """The participants of the run in ``run_dir``: a fleet's every robot's nodes."""
+def run_roles(run_dir: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The participants of the run in ``run_dir`` (a fleet's every robot's nodes), and those
+    of them that take outside inputs: from its network description and scenario."""
     try:
+        net = topology.read(run_dir)
         scenario = json.loads((Path(run_dir) / "scenario.json").read_text())
-    except (OSError, ValueError):
-        return NODES                      # no scenario yet: the hub refuses such a run anyway
-    return fleet.nodes(fleet.robot_count(scenario))
+        robots = fleet.robot_count(scenario)
+        inputs = tuple(net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes())
+    except (OSError, ValueError, ConfigError) as err:
+        raise UserError(f"{run_dir}: not a prepared run ({err}); runs are made by 'axebot up' or "
+                        "'axebot prepare'") from None
+    return net.roles(robots), inputs
 
 
 def create(run_dir: Path) -> None:
     """New credentials for a run: one per role and one for tools, never reused."""
     folder = private_folder(run_dir / CREDENTIALS_DIR)
-    users = {name: secrets.token_urlsafe(24) for name in (*run_nodes(run_dir), TOOLS, RELAY)}
+    users = {name: secrets.token_urlsafe(24) for name in (*run_roles(run_dir)[0], TOOLS, RELAY)}
     for name, password in users.items():
         write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password}) + "\n")
     write_private(folder / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in users.items()))
@@ -73,8 +77,9 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) ->
     return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
 
 
-def acl(prefix: str, nodes: tuple[str, ...] = NODES) -> dict:
-    """The router's access-control list for the run under ``prefix`` with these participants."""
+def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = ()) -> dict:
+    """The router's access-control list for the run under ``prefix`` with these participants,
+    outside inputs going to ``input_roles``."""
     rules, policies = [], []
     for role in nodes:
         mine = [
@@ -92,7 +97,7 @@ def acl(prefix: str, nodes: tuple[str, ...] = NODES) -> dict:
         ]
         rules += mine
         policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in mine], "subjects": [role]})
-    inputs = [f"{prefix}/{role}/input" for role in nodes if fleet.split(role)[0] == "netpc"]
+    inputs = [f"{prefix}/{role}/input" for role in input_roles]
     asks = [f"{prefix}/*/status", *inputs, f"{prefix}/hub/can/fault", f"{prefix}/hub/hold"]
     tools = [
         _rule("tools-ask", "ingress", ["query"], asks),
@@ -114,12 +119,12 @@ ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "declare_queryab
                 "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]
 
 
-def relay_acl(prefix: str, hub_common_name: str, nodes: tuple[str, ...] = NODES) -> dict:
+def relay_acl(prefix: str, hub_common_name: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = ()) -> dict:
     """A relay's list: the run's own for the nodes and tools behind it, and the run's keys
     both ways on its link to the hub. That link is known by the hub's TLS certificate
     (its common name, checked against the run's authority): Zenoh's user/password
     authenticates only the side that connects, here the relay itself."""
-    rules = acl(prefix, nodes)
+    rules = acl(prefix, nodes, input_roles)
     hub = {"id": "hub-link", "permission": "allow", "flows": ["ingress", "egress"], "messages": ALL_MESSAGES,
            "key_exprs": [f"{prefix}/**"]}
     rules["rules"] = [*rules["rules"], hub]

@@ -13,13 +13,13 @@ instant at which a message it does not know of yet could reach it:
   other participants;
 - ``q``'s own sends cannot come back to it within its window, because a participant
   ends its window after the instant of its first send;
-- the plant never sends by itself: when a PSoC stops before an input read, the
-  plant alone is granted up to that read's instant and its sample goes back to the
-  PSoC as the next window's first message. In a fleet the plant integrates every
-  robot at once, so it is granted to the earliest read of any PSoC only when every
-  other PSoC has sent all its pin changes before that instant (it has reached it, or
-  cannot act before it); robots are joined only through the plant, so each robot's
-  message paths are worked out on its own nodes.
+- the passive participant (the world) never sends by itself: when a reading
+  node stops before an input read, the world alone is granted up to that read's instant
+  and its sample goes back to the reader as the next window's first message. In a
+  fleet the world holds every robot, so it is granted to the earliest read of any
+  reader only when every other reader has sent all its pin changes before that instant
+  (it has reached it, or cannot act before it); robots are joined only through the
+  world, so each robot's message paths are worked out on its own nodes.
 
 The CAN bus is run up to the earliest instant at which a submission it does not
 know of yet could still take part in an arbitration. Quiet intervals are jumped in
@@ -35,14 +35,12 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Protocol
 
-from network import fleet
 from network.errors import ConfigError
 from network.media import Media
 from network.profile import WallProfile
 from network.scenario import check_keys, require_number, section
-from network.window import NEVER_NS, REPLY, SIGNAL, Done, Envelope, Grant
+from network.window import NEVER_NS, READING, REPLY, SIGNAL, Done, Envelope, Grant
 
-PASSIVE = "plant"                 # answers sample requests only; never sends by itself
 RUN_KEYS = ("seed", "duration_s", "on_node_loss", "epoch_s")
 NODE_LOSS = ("continue", "stop")
 PACED_AHEAD_NS = 20_000_000       # a paced run grants at most this far past the wall clock
@@ -67,10 +65,6 @@ def run_settings(scenario: dict) -> dict:
     epoch = require_number(table.get("epoch_s", 0), "run.epoch_s", integer=True, minimum=0, maximum=2**33 - 1)
     return {"seed": require_number(table.get("seed", 1), "run.seed", integer=True), "on_node_loss": on_loss,
             "epoch_s": epoch}
-
-
-def robot_of(role: str) -> int:
-    return fleet.split(role)[1]
 
 
 class Transport(Protocol):
@@ -177,8 +171,10 @@ class Conductor:
         self.media = media
         self.config = config
         self.pacer = pacer
-        self.roles = tuple(fleet.nodes(media.robots) if roles is None else roles)
-        self.active = tuple(r for r in self.roles if r != PASSIVE)
+        self.topology = media.topology
+        self.roles = tuple(self.topology.roles(media.robots) if roles is None else roles)
+        self.passive = media.passive            # answers sample requests only; never sends by itself
+        self.active = tuple(r for r in self.roles if r != self.passive)
         self.lost: dict[str, int] = {}  # a dead node: the instant it had reached (docs/design.md §1)
         self.on_loss: Callable[[str, int, str], None] = lambda role, t_ns, reason: None
         self.clocks = {role: _Clock() for role in self.roles}
@@ -190,7 +186,7 @@ class Conductor:
         self.profile = WallProfile()
         self._t_ns = (-1, 0)          # (round, virtual time) of the last computation
         self.pause_ns: int | None = None  # run_until's target: every participant stops exactly there
-        self._asked: tuple[int, list[int]] = (-1, [])   # the plant's last sample requests: (instant, robots)
+        self._asked: tuple[int, list[int]] = (-1, [])   # the last reads asked of the world: (instant, robots)
 
     def _paths(self) -> None:
         edges = [(p, q, d) for p in self.active for q in self.active
@@ -198,7 +194,7 @@ class Conductor:
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
         # a robot's nodes: the media join only those, so the shortest paths never leave them
         self._bus = {p: self.media.bus_index(p) for p in self.active}
-        self._group = {p: tuple(r for r in self.active if robot_of(r) == robot_of(p)) for p in self.active}
+        self._group = {p: tuple(r for r in self.active if self._robot(r) == self._robot(p)) for p in self.active}
         # each robot's message paths that avoid one of its nodes (None: all of them), for the
         # lookahead rules; per robot, so a fleet's planning does not scan every robot's paths
         self._edges = {(group, without): [(p, q, d) for p, q, d in edges
@@ -206,10 +202,13 @@ class Conductor:
                        for group in set(self._group.values()) for without in (None, *group)}
         self._on_bus = [tuple(p for p in self.active if self._bus[p] == b) for b in range(len(self.media.buses))]
 
+    def _robot(self, role: str) -> int:
+        return self.topology.split(role)[1]
+
     def lose(self, role: str, reason: str) -> None:
         """A node's process is gone: a hardware fault of that node. It stays dead at the
         instant it had reached (its bus side unplugged, its outputs off) and the run goes
-        on without it; the plant (the world itself), or ``on_node_loss = "stop"``, ends it."""
+        on without it; the passive one (the world itself), or ``on_node_loss = "stop"``, ends it."""
         if role in self.lost:
             return
         if role not in self.active or self.config.on_node_loss == "stop":
@@ -269,7 +268,7 @@ class Conductor:
 
     def commit_ns(self) -> int:
         """Where an outside input enters: nothing granted so far can have passed it."""
-        return max(self.horizon_ns, *(bus.now_ns for bus in self.media.buses))
+        return max([self.horizon_ns, *(bus.now_ns for bus in self.media.buses)])
 
     def _accept(self, role: str, grant: Grant, done: Done) -> None:
         if done.error:
@@ -283,10 +282,10 @@ class Conductor:
         clock.lookahead_ns = done.lookahead_ns
         clock.sample_ns = done.sample_ns
         clock.grants += 1
-        if role == PASSIVE:          # the samples are on their way: the readers may go on
+        if role == self.passive:     # the samples are on their way: the readers may go on
             self._check_answered(done)
             for other in self.active:
-                if self.clocks[other].sample_ns == done.reached_ns and self.media.reads_plant(other):
+                if self.clocks[other].sample_ns == done.reached_ns and self.media.reads_passive(other):
                     self.clocks[other].sample_ns = None
         for env in done.outbox:
             if env.kind == REPLY:
@@ -294,16 +293,16 @@ class Conductor:
         self.media.route(role, [env for env in done.outbox if env.kind != REPLY])
 
     def _check_answered(self, done: Done) -> None:
-        """A plant that answers a read without its sample would be asked again at the same
-        instant for ever: it is a failed plant, said at once."""
+        """A world that answers a read without its sample would be asked again at the same
+        instant for ever: it has failed, said at once."""
         t_read, robots = self._asked
         if t_read != done.reached_ns:
             return
         answered = {env.payload[2] for env in done.outbox if env.kind == SIGNAL and isinstance(env.payload, list)
-                    and len(env.payload) == 3 and env.payload[0] == "sensors"}
+                    and len(env.payload) == 3 and env.payload[0] == READING}
         missing = [k for k in robots if k not in answered]
         if missing:
-            raise ParticipantFailed(PASSIVE, f"answered no sensor frame for the read of robot {missing[0]} "
+            raise ParticipantFailed(self.passive, f"answered no reading for the read of robot {missing[0]} "
                                              f"at t={t_read} ns")
         self._asked = (-1, [])
 
@@ -324,47 +323,47 @@ class Conductor:
             if grants or [bus.now_ns for bus in self.media.buses] == buses_were:
                 break
         if not grants and self.finished_active():
-            self._final_plant_grant(grants)
+            self._final_world_grant(grants)
         return grants
 
     def _maybe_grant(self, q: str, earliest: dict[str, int], bounds: list[int | None], limit_ns: int,
                      grants: dict[str, Grant]) -> None:
         clock = self.clocks[q]
         if clock.sample_ns is not None:
-            return                               # waits for the plant's sample
+            return                               # waits for the world's sample
         t_end = min(self._earliest_unknown_input(q, earliest, bounds), limit_ns)
         # an idle participant is woken only when it has something to do, or to end the run
         if t_end > clock.reached_ns and (earliest[q] < t_end or t_end == self.target_ns()):
             grants[q] = self._grant(q, t_end)
 
     def _sample_grant(self, grants: dict[str, Grant]) -> None:
-        """The plant to the earliest waiting read, once every PSoC's pin changes before it are
-        known: each other PSoC has reached that instant, waits for a later read, or cannot act
-        before it. The reads of every PSoC waiting at that instant are answered at once."""
-        readers = [r for r in self.active if self.media.reads_plant(r)]
+        """The world to the earliest waiting read, once every reader's pin changes before it
+        are known: each other reader has reached that instant, waits for a later read, or
+        cannot act before it. The reads of every reader waiting at that instant are answered at once."""
+        readers = [r for r in self.active if self.media.reads_passive(r)]
         waiting = {r: self.clocks[r].sample_ns for r in readers if self.clocks[r].sample_ns is not None}
-        if not waiting or PASSIVE not in self.clocks or PASSIVE in self.lost:
+        if not waiting or self.passive not in self.clocks or self.passive in self.lost:
             return
         t_read = min(waiting.values())
         if len(readers) > len(waiting):
             earliest = self._earliest_activity(self._bounds())
             if any(max(self.clocks[r].reached_ns, earliest[r]) < t_read for r in readers if r not in waiting):
                 return
-        robots = [robot_of(r) for r in readers if waiting.get(r) == t_read]
+        robots = [self._robot(r) for r in readers if waiting.get(r) == t_read]
         self.media.request_samples(t_read, robots)
         self._asked = (t_read, robots)
-        grants[PASSIVE] = self._grant(PASSIVE, t_read, inclusive=True)
+        grants[self.passive] = self._grant(self.passive, t_read, inclusive=True)
 
-    def _final_plant_grant(self, grants: dict[str, Grant]) -> None:
-        # not at a pause: the plant's integration steps would be cut where no read cuts them
+    def _final_world_grant(self, grants: dict[str, Grant]) -> None:
+        # not at a pause: the world's integration steps would be cut where no read cuts them
         end = self.config.end_ns
         if end is None or self.target_ns() != end:
             return
-        if PASSIVE in self.clocks and self.clocks[PASSIVE].reached_ns < end:
-            grants[PASSIVE] = self._grant(PASSIVE, end)
+        if self.passive in self.clocks and self.clocks[self.passive].reached_ns < end:
+            grants[self.passive] = self._grant(self.passive, end)
 
     def _grant(self, role: str, t_end_ns: int, inclusive: bool = False) -> Grant:
-        """``inclusive``: the plant's window also takes the pin changes at its end instant,
+        """``inclusive``: the world's window also takes the pin changes at its end instant,
         made before the read that asked for the sample."""
         t_start = self.clocks[role].reached_ns
         inbox = self.media.inbox(role, t_start, t_end_ns + 1 if inclusive else t_end_ns)
@@ -424,7 +423,7 @@ class Conductor:
     # ----------------------------------------------------------------- the run
     def target_ns(self) -> int | None:
         """Where every active participant is to stop: the end, or a pause before it. The
-        plant too is brought to the end, but held at its last read at a pause."""
+        world too is brought to the end, but held at its last read at a pause."""
         targets = [t for t in (self.config.end_ns, self.pause_ns) if t is not None]
         return min(targets) if targets else None
 
@@ -433,7 +432,7 @@ class Conductor:
         return end is not None and all(self.clocks[r].reached_ns >= end for r in self.active)
 
     def finished(self) -> bool:
-        """At the target: the end (the plant there too) or a pause (the active nodes there)."""
+        """At the target: the end (the world there too) or a pause (the active nodes there)."""
         if self.pause_ns is not None and self.target_ns() == self.pause_ns != self.config.end_ns:
             return self.finished_active()
         return self.ended()
@@ -441,12 +440,12 @@ class Conductor:
     def ended(self) -> bool:
         """Past the end time: nothing more will run."""
         end = self.config.end_ns
-        return end is not None and all(self.clocks[r].reached_ns >= end for r in (*self.active, PASSIVE)
+        return end is not None and all(self.clocks[r].reached_ns >= end for r in (*self.active, self.passive)
                                        if r in self.clocks)
 
     def run_until(self, t_ns: int) -> None:
         """Advance the network to exactly ``t_ns`` (SimPy's ``run(until=...)``) and hold: every
-        active participant has reached it; the plant, passive, stays at the last instant read
+        active participant has reached it; the passive world stays at the last instant read
         from it. Windows cut here change no result (docs/design.md §3), so a run in pieces
         writes the bytes of a run in one go."""
         if t_ns < self.horizon_ns:

@@ -1,16 +1,16 @@
-"""A fleet: N AxeBots in one arena, each with its own PSoC, mbed and NetPC.
+"""A fleet: N robots of one network in one arena, each with its own per-robot nodes.
 
 The scenario's ``[fleet]`` table (absent: one robot)::
 
     [fleet]
     robots = 2                                     # N, 1..MAX_ROBOTS
     start = [[-1.5, 0.5, 0.0], [1.5, 0.5, 3.1416]] # world pose (x m, y m, θ rad) of each at t = 0
-    [fleet.avoidance]                              # the NetPC's avoidance (nodes/netpc/avoidance.py)
+    # and the keys the network's node types read (network/participant.py fleet_keys)
 
-Robot 1 keeps the one-robot names (roles ``psoc``, ``mbed``, ``netpc``; files at the top of
-the run directory), so a one-robot run is exactly what it always was. Robot K >= 2 has
-roles ``psocK``, ``mbedK``, ``netpcK`` and its files in ``<run>/robotK/``. The plant is one
-process for the whole world. A ``[[mission]]`` step names its robot with ``robot = K``
+Robot 1 keeps the one-robot names (a node ``board`` has the role ``board``; files at the
+top of the run directory), so a one-robot run is exactly what it always was. Robot K >= 2
+has the role ``boardK`` and its files in ``<run>/robotK/``. A shared node (the world) is
+one process for every robot. A ``[[mission]]`` step names its robot with ``robot = K``
 (default 1).
 
 :func:`robot_scenario` is the scenario as robot K's own nodes see it: its own mission
@@ -27,9 +27,7 @@ from network.errors import ConfigError
 from network.scenario import check_keys, require_number
 
 MAX_ROBOTS = 8
-FLEET_KEYS = ("robots", "start", "avoidance")
-ROBOT_NODES = ("psoc", "mbed", "netpc")     # one of each per robot; the plant is shared
-PLANT = "plant"
+FLEET_KEYS = ("robots", "start")
 ROW_SPACING_M = 0.5                         # default start poses: a row along x, centred on the origin
 
 
@@ -54,14 +52,13 @@ def start_poses(scenario: dict[str, Any]) -> list[tuple[float, float, float]]:
     return poses
 
 
-def check(scenario: dict[str, Any]) -> None:
-    """The [fleet] table and every mission step's robot, or a ConfigError naming the key."""
+def check(scenario: dict[str, Any], node_keys: tuple[str, ...] = ()) -> None:
+    """The [fleet] table (its own keys and ``node_keys``, those the network's node types
+    read) and every mission step's robot, or a ConfigError naming the key."""
     table = _table(scenario)
-    check_keys(table, FLEET_KEYS, "fleet")
+    check_keys(table, (*FLEET_KEYS, *node_keys), "fleet")
     n = robot_count(scenario)
     start_poses(scenario)
-    if "avoidance" in table and not isinstance(table["avoidance"], dict):
-        raise ConfigError("fleet.avoidance: expected a table")
     mission = scenario.get("mission", [])
     for i, step in enumerate(mission if isinstance(mission, list) else []):
         if isinstance(step, dict) and "robot" in step:
@@ -82,24 +79,8 @@ def with_robots(scenario: dict[str, Any], n: int) -> dict[str, Any]:
 
 
 def role(name: str, robot: int) -> str:
-    """Robot ``robot``'s ``name`` node: ``psoc`` for robot 1, ``psoc2`` for robot 2."""
+    """Robot ``robot``'s node ``name``: ``name`` itself for robot 1, ``name2`` for robot 2."""
     return name if robot == 1 else f"{name}{robot}"
-
-
-def split(role_: str) -> tuple[str, int]:
-    """``("psoc", 2)`` of ``psoc2``; the plant and the hub are robot 0 (the world's)."""
-    for name in ROBOT_NODES:
-        if role_ == name:
-            return name, 1
-        if role_.startswith(name) and role_[len(name):].isdigit():
-            return name, int(role_[len(name):])
-    return role_, 0
-
-
-def nodes(n: int) -> tuple[str, ...]:
-    """Every participant of a fleet of ``n``, in the conductor's fixed order: the plant,
-    then each robot's PSoC, mbed and NetPC (``n = 1``: ``network.roles.NODES``)."""
-    return (PLANT, *(role(name, k) for k in range(1, n + 1) for name in ROBOT_NODES))
 
 
 def robot_dir(run_dir: Path, robot: int) -> Path:
@@ -108,7 +89,7 @@ def robot_dir(run_dir: Path, robot: int) -> Path:
 
 
 def robot_scenario(scenario: dict[str, Any], robot: int) -> dict[str, Any]:
-    """The scenario as robot ``robot``'s PSoC, mbed and NetPC see it (see the module doc)."""
+    """The scenario as robot ``robot``'s own nodes see it (see the module doc)."""
     out = copy.deepcopy(scenario)
     mission = out.get("mission", [])
     if isinstance(mission, list):

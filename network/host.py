@@ -86,14 +86,14 @@ PAYLOAD_CHECKS = {
     CAN: _can_payload,
     ETH: lambda p: (isinstance(p, (list, tuple)) and len(p) == 3 and isinstance(p[0], str)
                     and isinstance(p[1], str) and isinstance(p[2], bytes)),
-    # [name, value] at a PSoC's pins; [name, value, robot] at the plant's (network/media.py)
+    # [pin, value] at a wired node; [pin, value, robot] at the world's (network/media.py)
     SIGNAL: lambda p: isinstance(p, (list, tuple)) and len(p) in (2, 3) and isinstance(p[0], str),
     INPUT: lambda p: isinstance(p, (list, tuple)) and len(p) == 2 and _int(p[0]),
 }
 
 
 def envelope_problem(env: Envelope, t_start_ns: int, t_end_ns: int) -> str | None:
-    """Why ``env`` cannot be in a grant of ``[t_start_ns, t_end_ns]`` (the plant's window
+    """Why ``env`` cannot be in a grant of ``[t_start_ns, t_end_ns]`` (the world's window
     also takes its end instant), or None."""
     if not _int(env.t_ns) or not t_start_ns <= env.t_ns <= t_end_ns:
         return f"envelope time {env.t_ns!r:.40} is not an integer ns inside the window [{t_start_ns}, {t_end_ns}]"

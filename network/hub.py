@@ -2,8 +2,9 @@
 
 ``python -m network.hub --role hub ...`` is started by ``axebot up``. It opens
 the run's Zenoh router (on 127.0.0.1, and on the tls/ endpoints the user named for
-nodes on other hosts), waits for the four participants' liveliness tokens, then
-conducts virtual time until the duration ends or it is told to stop.
+nodes on other hosts), builds the run's network from its description
+(``network.json``), waits for every participant's liveliness token, then conducts
+virtual time until the duration ends or it is told to stop.
 """
 
 from __future__ import annotations
@@ -24,17 +25,16 @@ from typing import Any
 import msgpack
 import zenoh
 
-from network import access, fleet, keys, runs, tls, zenoh_config
+from network import access, fleet, keys, runs, tls, topology, zenoh_config
 from network.errors import UserError
 from network.liveliness import AliveRoles
-from network.can.recorder import BusRecorder
 from network.can.socketcand import SocketcandServer
 from network.can.vcan_bridge import VcanBridge
-from network.conductor import Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
+from network.conductor import ParticipantFailed
+from network.hub_core import Forward, HubCore
 from network.inputs_log import InputsLog
-from network.media import Media
+from network.media import TOOLS
 from network.node_process import answer_status
-from network.participant import run_file
 from network.process import base_arguments, open_session, read_scenario, resolve_endpoints, setup_logging, stop_event
 from network.rounding import rounded
 from network.window import Done, Envelope, Grant, ProtocolError, decode_done, encode_grant
@@ -134,42 +134,40 @@ class Hub:
         self.stopping = stopping
         self.log = setup_logging("hub")
         scenario = read_scenario(self.run_dir)
-        settings = run_settings(scenario)
-        self.media = Media(scenario, settings["seed"], on_can_frame=self._on_can_frame)
+        self.topology = topology.read(self.run_dir)
+        topology.check_types(self.topology)
+        self.transport = ZenohTransport(session, self.prefix, self.topology.roles(fleet.robot_count(scenario)),
+                                        self.log)
+        end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         # what the hub opens is closed in reverse order, also when a later step fails
         self._resources = ExitStack()
-        robots = range(1, self.media.robots + 1)
         try:
-            self.recorders = []
+            self.core = HubCore(self.topology, scenario, self.run_dir, self.transport, end_ns, args.speed,
+                                self.log.warning)
+            self._resources.callback(self.core.close)
+            self.media, self.conductor = self.core.media, self.core.conductor
             self.socketcands = []
-            for k in robots:
-                recorder = BusRecorder(run_file(fleet.robot_dir(self.run_dir, k), "can.log"),
-                                       epoch_s=settings["epoch_s"])
-                self._resources.callback(recorder.close)
-                self.recorders.append(recorder)
-                # the launcher chose robot 1's port and wrote it into run.json, so tools find it there;
-                # a fleet's other robots' buses are on free ports the hub's status names
-                server = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port if k == 1 else 0,
-                                          channel="can0", epoch_s=settings["epoch_s"],
+            for b, (bus, robot) in enumerate(self.media.bus_labels):
+                # the launcher chose the first bus's port and wrote it into run.json, so tools find
+                # it there; every other bus is on a free port the hub publishes
+                server = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port if b == 0 else 0,
+                                          channel="can0", epoch_s=self.core.settings["epoch_s"],
                                           named_by_user=args.socketcand_host != "127.0.0.1")
                 server.start()
                 self._resources.callback(server.close)
                 self.socketcands.append(server)
-            self.recorder, self.socketcand = self.recorders[0], self.socketcands[0]
+                self.core.add_listener(b, Forward(server.broadcast))
             if len(self.socketcands) > 1:
-                self._publish_fleet_buses()
+                self._publish_buses()
             self.inputs = InputsLog(self.run_dir)
             self._resources.callback(self.inputs.close)
             self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
             if self.vcan is not None:
                 self._resources.callback(self.vcan.close)
+                self.core.add_listener(0, Forward(self.vcan.mirror), unless_from=TOOLS)
         except BaseException:
             self._resources.close()
             raise
-        self.transport = ZenohTransport(session, self.prefix, fleet.nodes(self.media.robots), self.log)
-        end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
-        self.conductor = Conductor(self.transport, self.media, ConductorConfig(end_ns, settings["on_node_loss"]),
-                                   Pacer(args.speed, self.log.warning))
         self.conductor.on_loss = self._node_lost
         self.conductor.before_window.append(self._admit_external)
         self.conductor.on_reply = self._reply
@@ -180,39 +178,41 @@ class Hub:
         self._input_ids = 0
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
-        # a CLI goal for a NetPC enters through the time master, which gives it its instant
-        for k in robots:
-            netpc = fleet.role("netpc", k)
-            session.declare_queryable(keys.external_input(self.prefix, netpc),
-                                      lambda query, netpc=netpc: self._inputs.put((netpc, query)))
+        # an outside input for a node enters through the time master, which gives it its instant
+        for role in input_roles(self.topology, self.media.robots):
+            session.declare_queryable(keys.external_input(self.prefix, role),
+                                      lambda query, role=role: self._inputs.put((role, query)))
         # a held run (the Python API's Network) waits at each instant its client names
         self._holds: queue.Queue[zenoh.Query] = queue.Queue()
         if args.hold:
             self.conductor.pause_ns = 0
             session.declare_queryable(keys.hold(self.prefix), self._holds.put)
 
-    def _publish_fleet_buses(self) -> None:
-        """Where CAN tools reach robots 2..N (``-i axebot --bus-kwargs robot=K``): in run.json,
-        before any node attaches, so before the launcher's own next update of the file."""
-        endpoints = {str(k): {"host": s.host, "port": s.port, "channel": "can0"}
-                     for k, s in enumerate(self.socketcands[1:], 2)}
-        try:
-            runs.update_run(self.run_dir, socketcand_robots=endpoints)
-        except UserError as err:         # a run without run.json: the hub's status still names them
-            self.log.warning("socketcand endpoints of robots 2..: not in run.json (%s)", err)
+    def _bus_endpoint(self, b: int) -> dict[str, Any]:
+        server = self.socketcands[b]
+        return {"host": server.host, "port": server.port, "channel": "can0"}
 
-    def _on_can_frame(self, msg: Any, sender: str, robot: int) -> None:
-        self.recorders[robot - 1].record(msg)
-        self.socketcands[robot - 1].broadcast(msg)
-        if self.vcan is not None and sender != "tools" and robot == 1:
-            self.vcan.mirror(msg)
+    def _publish_buses(self) -> None:
+        """Where CAN tools reach every bus (``-i axebot --bus-kwargs robot=K``, ``bus=NAME``):
+        in run.json, before any node attaches, so before the launcher's own next update of the
+        file. Robots 2..N's first bus under ``socketcand_robots``, every bus under ``socketcand_buses``."""
+        first = self.topology.can[0].name
+        robots = {str(k): self._bus_endpoint(b) for b, (bus, k) in enumerate(self.media.bus_labels)
+                  if bus == first and k > 1}
+        buses: dict[str, dict[str, Any]] = {}
+        for b, (bus, k) in enumerate(self.media.bus_labels):
+            buses.setdefault(bus, {})[str(k)] = self._bus_endpoint(b)
+        try:
+            runs.update_run(self.run_dir, socketcand_robots=robots, socketcand_buses=buses)
+        except UserError as err:         # a run without run.json: the hub's status still names them
+            self.log.warning("socketcand endpoints of the other buses: not in run.json (%s)", err)
 
     def _admit_external(self, t_ns: int) -> None:
         """Tool frames, fault requests, CLI inputs and status queries are handled between
         rounds, never on Zenoh's thread, at the commit horizon ``t_ns``."""
         answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
-        for k, server in enumerate(self.socketcands, 1):
-            self.media.submit_tool_frames(t_ns, server.drain_tool_frames(), robot=k)
+        for b, server in enumerate(self.socketcands):
+            self.media.submit_tool_frames(t_ns, server.drain_tool_frames(), bus_index=b)
         if self.vcan is not None:
             self.media.submit_tool_frames(t_ns, self.vcan.drain())
         self._admit_inputs(t_ns)
@@ -225,10 +225,9 @@ class Hub:
                 request = msgpack.unpackb(query.payload.to_bytes())
                 kind = request.pop("kind")
                 robot = request.pop("robot", 1)
-                if isinstance(robot, bool) or robot not in range(1, self.media.robots + 1):
-                    raise ValueError(f"robot {robot!r}: this run has robots 1..{self.media.robots}")
-                at_ns, params = self.media.buses[robot - 1].inject(kind, **request)
-                self.inputs.fault(at_ns, kind, params, robot)
+                bus = request.pop("bus", None)
+                at_ns, params = self.media.buses[self.media.robot_bus(robot, bus)].inject(kind, **request)
+                self.inputs.fault(at_ns, kind, params, robot, bus)
                 answer = {"ok": True, "t_virtual_ns": at_ns, "kind": kind, "robot": robot}
                 self.log.info("fault injected at t=%d ns: %s %s", at_ns, kind, request)
             except Exception as err:  # a bad request is answered, never fatal
@@ -239,7 +238,7 @@ class Hub:
     def _admit_inputs(self, t_ns: int) -> None:
         while True:
             try:
-                netpc, query = self._inputs.get_nowait()
+                role, query = self._inputs.get_nowait()
             except queue.Empty:
                 return
             try:
@@ -250,7 +249,7 @@ class Hub:
                 continue
             self._input_ids += 1
             self._waiting_inputs[self._input_ids] = query
-            self.media.submit_input(t_ns, netpc, self._input_ids, request)
+            self.media.submit_input(t_ns, role, self._input_ids, request)
 
     def _node_lost(self, role: str, t_ns: int, reason: str) -> None:
         """A hardware fault of ``role``: said in the log and in failure.json at once."""
@@ -259,7 +258,7 @@ class Hub:
         write_failure(self.run_dir, role, reason, t_ns, run_goes_on=True, lost=lost)
 
     def _reply(self, role: str, env: Envelope) -> None:
-        """The NetPC's answer to an input: back to the client that asked."""
+        """A node's answer to an outside input: back to the client that asked."""
         try:
             request_id, answer = env.payload
             query = self._waiting_inputs.pop(request_id)
@@ -267,17 +266,20 @@ class Hub:
             self.log.warning("t=%d ns: %s answered an input nobody asked for", env.t_ns, role)
             return
         if isinstance(answer, dict) and answer.get("ok") and answer.get("cmd") in answer:
-            self.inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]], fleet.split(role)[1])
+            self.inputs.command(answer["t_virtual_ns"], answer["cmd"], answer[answer["cmd"]],
+                                self.topology.split(role)[1])
         query.reply(query.key_expr, json.dumps(answer))
         query.drop()
 
     def status(self) -> dict[str, Any]:
         c = self.conductor
         out = c.status()
-        for k, server in enumerate(self.socketcands[1:], 2):
-            out["robots"][str(k)]["socketcand"] = {"host": server.host, "port": server.port, "channel": "can0"}
-        return {**out, "robots_in_fleet": self.media.robots,
-                "socketcand": {"host": self.socketcand.host, "port": self.socketcand.port, "channel": "can0"},
+        first = self.topology.can[0].name if self.topology.can else None
+        for b, (bus, k) in enumerate(self.media.bus_labels):
+            if k > 1 and bus == first:
+                out["robots"][str(k)]["socketcand"] = self._bus_endpoint(b)
+        return {**out, "robots_in_fleet": self.media.robots, "network": self.topology.name,
+                "socketcand": self._bus_endpoint(0) if self.socketcands else None,
                 "malformed_dones": self.transport.malformed,
                 "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
 
@@ -327,6 +329,11 @@ class Hub:
             query.drop()
         self._waiting_inputs.clear()
         self._resources.close()
+
+
+def input_roles(net: topology.Topology, robots: int) -> list[str]:
+    """The roles outside inputs may be sent to: every robot's nodes whose type takes them."""
+    return [net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes()]
 
 
 def write_failure(run_dir: Path, role: str, reason: str, t_ns: int | None, run_goes_on: bool,
@@ -404,7 +411,8 @@ def hub_config(args: Any) -> zenoh.Config:
         listen = runs.read_run(args.run_dir).data.get("listen") or []
         args.listen = [e for e in listen if isinstance(e, str)]
     server = tls.server_files(args.run_dir, "hub") if any(map(zenoh_config.is_tls, args.listen)) else None
-    return zenoh_config.router_config(args.router, access.dictionary_file(args.run_dir), access.acl(args.key_prefix, access.run_nodes(args.run_dir)),
+    return zenoh_config.router_config(args.router, access.dictionary_file(args.run_dir),
+                                      access.acl(args.key_prefix, *access.run_roles(args.run_dir)),
                                       listen=args.listen, server_tls=server)
 
 

@@ -1,6 +1,6 @@
 """What a node drops because it does not decode: counted by kind, each logged with its virtual time.
 
-Every node (plant, psoc, mbed, netpc) keeps one of these (``Participant.malformed``) and
+Every node keeps one of these (``Participant.malformed``) and
 reports it in its ``axebot status`` answer, so a hostile or broken sender shows up where
 a user looks instead of only in a log.
 """

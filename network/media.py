@@ -1,18 +1,17 @@
-"""The hub's media: every message between participants passes through here.
+"""The hub's media: every message between participants passes through here, as the
+network description (``network/topology.py``) joins them.
 
-- CAN (mbed ⇄ psoc): the bit-timed medium of ``network.can.medium``; a frame
-  reaches its receivers at its end-of-frame time.
-- Ethernet (netpc ⇄ mbed): ``network.ethernet.link``; send time + serialisation
-  + latency.
-- Wiring (psoc ⇄ plant): pin changes and sensor samples; they arrive at their
-  send time.
-- Inputs from outside (a CLI goal for the NetPC) at the instant the hub admits them.
+- CAN buses: the bit-timed medium of ``network.can.medium``; a frame reaches the bus's
+  other members at its end-of-frame time.
+- Ethernet links: ``network.ethernet.link``; send time + serialisation + latency.
+- Wires: the pin changes a node drives reach the passive participant (the world) at their
+  send time, tagged with the robot (``[pin, value, K]``); a read asks it with
+  ``[READ, None, K]`` (queued after that instant's pin changes), and its answer
+  ``[READING, frame, K]`` goes to robot K's reading node alone, as ``[READING, frame]``.
+- Inputs from outside (a CLI goal) at the instant the hub admits them.
 
-A fleet (``network/fleet.py``) has one CAN bus and one Ethernet link per robot; robot
-K's nodes reach only their own. The one plant holds every robot: a pin change reaches it
-tagged with its robot (``[name, value, K]``), a read asks it with ``["sample", None, K]``
-(queued after that instant's pin changes), and its answer ``["sensors", frame, K]`` goes
-to robot K's PSoC alone.
+Every robot of a fleet has its own buses and links, and its nodes reach only those. The
+media know nodes by their names in the description and nothing of what they are.
 
 Deliveries wait in one queue per receiver, ordered by (time, kind, sequence), so
 every receiver sees one total order that does not depend on how the hub cut its
@@ -29,46 +28,57 @@ from typing import Any, Callable
 
 import can
 
+from network import fleet
 from network.can.medium import CanMedium
 from network.can.node_bus import from_wire, to_wire
-from network import fleet
 from network.ethernet.link import EthernetConfig, EthernetLink
-from network.scenario import check_keys, require_number, section
-from network.window import CAN, ETH, INPUT, SIGNAL, Envelope
+from network.scenario import check_keys, deep_merge, require_number, section
+from network.topology import BusSpec, Topology
+from network.window import CAN, ETH, INPUT, READ, READING, SIGNAL, Envelope
 
-CAN_NODES = ("mbed", "psoc")           # a robot's nodes on its CAN bus
-ETHERNET_NODES = ("netpc", "mbed")      # and on its Ethernet link
-PLANT = fleet.PLANT
-WIRED = "psoc"                          # the robot's node whose pins the plant drives and reads
-ROBOT_SEED_STRIDE = 1000                # robot K's bus and link draw from seed + 1000 (K - 1)
+TOOLS = "tools"                         # the listen-only tap of CAN tools on every bus
+ROBOT_SEED_STRIDE = 1000                # robot K's buses and links draw from seed + 1000 (K - 1)
 CAN_KEYS = ("bitrate", "tx_order", "tx_buffers", "faults")
 _KIND_ORDER = {INPUT: 0, SIGNAL: 1, CAN: 2, ETH: 3}   # ties at one instant, whatever the windows
 LATENESS_KINDS = ("can", "ethernet", "actuation", "sensor_sample")
 
+CanFrameListener = Callable[[can.Message, str, int], None]   # (frame, sending node, bus index)
+
 
 class Media:
-    def __init__(self, scenario: dict[str, Any], seed: int,
-                 on_can_frame: Callable[[can.Message, str, int], None] | None = None) -> None:
-        can_cfg = section(scenario, "can")
-        check_keys(can_cfg, CAN_KEYS, "can")
-        bitrate = require_number(can_cfg.get("bitrate", 1_000_000), "can.bitrate", integer=True)
-        tx_order = can_cfg.get("tx_order", {})
-        tx_buffers = can_cfg.get("tx_buffers", {})
-        eth_cfg = EthernetConfig.from_scenario(section(scenario, "ethernet"))
+    def __init__(self, topology: Topology, scenario: dict[str, Any], seed: int,
+                 on_can_frame: CanFrameListener | None = None) -> None:
+        self.topology = topology
         self.robots = fleet.robot_count(scenario)
+        # robot K's bus j is buses[(K - 1) * len(topology.can) + j]; links alike
         self.buses: list[CanMedium] = []
         self.links: list[EthernetLink] = []
-        for k in range(self.robots):
-            bus = CanMedium(bitrate=bitrate, seed=seed + ROBOT_SEED_STRIDE * k,
-                            faults=_faults_of(can_cfg.get("faults"), k + 1))
-            for node in CAN_NODES + ("tools",):
-                bus.attach(node, tx_order=tx_order.get(node, "priority"), tx_buffers=tx_buffers.get(node, 3),
-                           listen_only=(node == "tools"))
-            self.buses.append(bus)
-            self.links.append(EthernetLink(eth_cfg, seed + ROBOT_SEED_STRIDE * k + 1))
-        self.can, self.eth = self.buses[0], self.links[0]      # robot 1's: the one robot's
+        self.bus_labels: list[tuple[str, int]] = []      # (bus name, robot) of each bus
+        self.link_labels: list[tuple[str, int]] = []
+        for k in range(1, self.robots + 1):
+            base = seed + ROBOT_SEED_STRIDE * (k - 1)
+            for j, bus in enumerate(topology.can):
+                self.buses.append(_can_bus(bus, scenario, base + 2 * j, k))
+                self.bus_labels.append((bus.name, k))
+            for j, link in enumerate(topology.ethernet):
+                table = deep_merge(link.settings, section(scenario, link.name))
+                self.links.append(EthernetLink(EthernetConfig.from_scenario(table, link.name), base + 2 * j + 1))
+                self.link_labels.append((link.name, k))
+        # robot 1's first bus and link: a one-bus network's
+        self.can = self.buses[0] if self.buses else None
+        self.eth = self.links[0] if self.links else None
         # role -> (its name in the robot, robot index): looked up on every routed message
-        self._where = {role: fleet.split(role) for role in fleet.nodes(self.robots)}
+        self._where = {role: topology.split(role) for role in topology.roles(self.robots)}
+        self._bus_of = {m: j for j, bus in enumerate(topology.can) for m in bus.members}
+        self._links_of = {m: [j for j, link in enumerate(topology.ethernet) if m in link.members]
+                          for link in topology.ethernet for m in link.members}
+        self.passive = topology.passive
+        self._pins = {}
+        for wire in topology.wires:
+            self._pins.setdefault(wire.node, set()).update(wire.pins)
+        readers = topology.readers()
+        self._reader = readers[0] if readers else None
+        self._safe_outputs = {n.name: n.cls.outputs_when_lost for n in topology.nodes if not n.shared}
         self._on_can_frame = on_can_frame
         self._queues: dict[str, list[tuple[int, int, int, Envelope]]] = {}
         self._seq = 0
@@ -78,43 +88,55 @@ class Media:
         self.lateness = {name: {"count": 0, "total_ns": 0, "max_ns": 0} for name in LATENESS_KINDS}
 
     def bus_index(self, role: str) -> int | None:
-        """The index of the CAN bus ``role`` is on (robot K's is K - 1), or None."""
+        """The index in ``buses`` of the CAN bus ``role`` is on, or None."""
         name, robot = self._where.get(role, (role, 0))
-        return robot - 1 if name in CAN_NODES and robot else None
+        j = self._bus_of.get(name)
+        return None if j is None or not robot else (robot - 1) * len(self.topology.can) + j
 
-    def reads_plant(self, role: str) -> bool:
-        """Whether ``role`` is a PSoC, which stops before a read and waits for the plant's sample."""
-        return self._where.get(role, (role, 0))[0] == WIRED
+    def robot_bus(self, robot: int, bus: str | None = None) -> int:
+        """The index of robot ``robot``'s CAN bus named ``bus`` (default: its first)."""
+        names = [b.name for b in self.topology.can]
+        if not names:
+            raise ValueError(f"network {self.topology.name} has no CAN bus")
+        if bus is not None and bus not in names:
+            raise ValueError(f"bus {bus!r}: this network's CAN buses are {', '.join(names)}")
+        if isinstance(robot, bool) or not isinstance(robot, int) or not 1 <= robot <= self.robots:
+            raise ValueError(f"robot {robot!r}: this run has robots 1..{self.robots}")
+        return (robot - 1) * len(names) + (0 if bus is None else names.index(bus))
+
+    def reads_passive(self, role: str) -> bool:
+        """Whether ``role`` stops before each read and waits for the world's sample."""
+        return self._reader is not None and self._where.get(role, (role, 0))[0] == self._reader
 
     # ------------------------------------------------------------ what comes in
     def route(self, src: str, outbox: list[Envelope]) -> None:
         name, robot = self._where.get(src, (src, 0))
         for env in outbox:
-            if env.kind == CAN and name in CAN_NODES and robot:
-                self.buses[robot - 1].submit(name, env.t_ns, from_wire(env.payload, env.t_ns))
-            elif env.kind == ETH and name in ETHERNET_NODES and robot:
+            if env.kind == CAN and robot and name in self._bus_of:
+                self.buses[self.bus_index(src)].submit(name, env.t_ns, from_wire(env.payload, env.t_ns))
+            elif env.kind == ETH and robot and name in self._links_of:
                 self._route_ethernet(name, robot, env)
-            elif env.kind == SIGNAL and name == WIRED and _pin_change(env.payload):
-                self._push(env.t_ns, PLANT, Envelope(env.t_ns, SIGNAL, [env.payload[0], env.payload[1], robot]))
-            elif env.kind == SIGNAL and src == PLANT and self._sample_answer(env.payload):
-                self._push(env.t_ns, fleet.role(WIRED, env.payload[2]),
-                           Envelope(env.t_ns, SIGNAL, ["sensors", env.payload[1]]))
+            elif env.kind == SIGNAL and robot and _pin_change(env.payload) and env.payload[0] in self._pins.get(name, ()):
+                self._push(env.t_ns, self.passive, Envelope(env.t_ns, SIGNAL, [env.payload[0], env.payload[1], robot]))
+            elif env.kind == SIGNAL and src == self.passive and self._reader and self._reading(env.payload):
+                self._push(env.t_ns, self.topology.role(self._reader, env.payload[2]),
+                           Envelope(env.t_ns, SIGNAL, [READING, env.payload[1]]))
             else:
                 self.undeliverable += 1
 
-    def _sample_answer(self, payload: Any) -> bool:
-        return (isinstance(payload, (list, tuple)) and len(payload) == 3 and payload[0] == "sensors"
+    def _reading(self, payload: Any) -> bool:
+        return (isinstance(payload, (list, tuple)) and len(payload) == 3 and payload[0] == READING
                 and isinstance(payload[2], int) and 1 <= payload[2] <= self.robots)
 
     def request_samples(self, t_ns: int, robots: list[int]) -> None:
-        """Reads of these robots' PSoCs at ``t_ns``: after the pin changes of that instant."""
+        """Reads of these robots' reading nodes at ``t_ns``: after the pin changes of that instant."""
         for robot in robots:
-            self._push(t_ns, PLANT, Envelope(t_ns, SIGNAL, ["sample", None, robot]))
+            self._push(t_ns, self.passive, Envelope(t_ns, SIGNAL, [READ, None, robot]))
 
-    def submit_tool_frames(self, t_ns: int, frames: list[can.Message], robot: int = 1) -> None:
-        """Frames sent by attached tools (socketcand clients) enter robot ``robot``'s bus at ``t_ns``."""
+    def submit_tool_frames(self, t_ns: int, frames: list[can.Message], bus_index: int = 0) -> None:
+        """Frames sent by attached tools (socketcand clients) enter bus ``bus_index`` at ``t_ns``."""
         for msg in frames:
-            self.buses[robot - 1].submit("tools", t_ns, msg)
+            self.buses[bus_index].submit(TOOLS, t_ns, msg)
 
     def submit_input(self, t_ns: int, dst: str, request_id: int, request: Any) -> None:
         """An outside request for ``dst``, admitted by the hub at ``t_ns``."""
@@ -125,30 +147,32 @@ class Media:
         bus = self.buses[bus_index]
         if t_end_ns <= bus.now_ns:
             return
-        robot = bus_index + 1
+        robot = self.bus_labels[bus_index][1]
         for event in bus.advance(t_end_ns):
             msg = getattr(event, "msg", None)
             if msg is None or not hasattr(event, "receivers"):
                 continue
             payload = to_wire(msg)
             for node in event.receivers:
-                if node in CAN_NODES:
-                    self._push(event.t_ns, fleet.role(node, robot), Envelope(event.t_ns, CAN, payload))
+                if node != TOOLS:
+                    self._push(event.t_ns, self.topology.role(node, robot), Envelope(event.t_ns, CAN, payload))
             if self._on_can_frame is not None:
-                self._on_can_frame(msg, event.sender, robot)
+                self._on_can_frame(msg, event.sender, bus_index)
 
     # ---------------------------------------------------- what the conductor asks
     def min_delay_ns(self, src: str, dst: str) -> int | None:
         """The shortest time from a send by ``src`` to its delivery at ``dst``, or None
-        if no medium joins them (the plant answers only when asked, see the conductor)."""
+        if no medium joins them (the world answers only when asked, see the conductor)."""
         (a, robot), (b, other) = self._where.get(src, (src, 0)), self._where.get(dst, (dst, 0))
         if not robot or robot != other or a == b:
             return None
-        if a in CAN_NODES and b in CAN_NODES:
-            return self.buses[robot - 1].min_frame_ns
-        if a in ETHERNET_NODES and b in ETHERNET_NODES:
-            return self.links[robot - 1].min_delay_ns()
-        return None
+        delays = []
+        if a in self._bus_of and self._bus_of[a] == self._bus_of.get(b):
+            delays.append(self.buses[self.bus_index(src)].min_frame_ns)
+        n = len(self.topology.ethernet)
+        delays += [self.links[(robot - 1) * n + j].min_delay_ns()
+                   for j in self._links_of.get(a, ()) if j in self._links_of.get(b, ())]
+        return min(delays, default=None)
 
     def next_delivery_ns(self, dst: str) -> int | None:
         """The earliest delivery queued for ``dst`` (a CAN frame still on its way is
@@ -173,60 +197,81 @@ class Media:
         return box
 
     def stats(self) -> dict[str, Any]:
-        """Robot 1's bus and link as ``can`` and ``ethernet``; in a fleet, every robot's
-        under ``robots`` too."""
+        """Robot 1's buses and links under their names; in a fleet, every robot's under
+        ``robots`` too."""
         lateness = {kind: {"deliveries": v["count"], "max_ns": v["max_ns"],
                            "mean_ns": round(v["total_ns"] / v["count"]) if v["count"] else 0}
                     for kind, v in self.lateness.items()}
-        out = {"can": self.can.stats(), "ethernet": self.eth.stats(), "undeliverable": self.undeliverable,
-               "delivery_lateness": lateness}
+        per_robot = {k: {} for k in range(1, self.robots + 1)}
+        for bus, (name, k) in zip(self.buses, self.bus_labels):
+            per_robot[k][name] = bus.stats()
+        for link, (name, k) in zip(self.links, self.link_labels):
+            per_robot[k][name] = link.stats()
+        out = {**per_robot[1], "undeliverable": self.undeliverable, "delivery_lateness": lateness}
         if self.robots > 1:
-            out["robots"] = {str(k + 1): {"can": bus.stats(), "ethernet": link.stats()}
-                             for k, (bus, link) in enumerate(zip(self.buses, self.links))}
+            out["robots"] = {str(k): media for k, media in per_robot.items()}
         return out
 
     # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _lateness_kind(env: Envelope, dst: str) -> str | None:
+    def _lateness_kind(self, env: Envelope, dst: str) -> str | None:
         kind = env.kind
-        if kind == SIGNAL and env.payload[0] == "sample":
+        if kind == SIGNAL and env.payload[0] == READ:
             return None                   # a read's request is no physical delivery
         if kind == SIGNAL:
-            return "actuation" if dst == PLANT else "sensor_sample"
+            return "actuation" if dst == self.passive else "sensor_sample"
         return {CAN: "can", ETH: "ethernet"}.get(kind)
 
     def _route_ethernet(self, src: str, robot: int, env: Envelope) -> None:
-        """``[src, dst, bytes]`` names the nodes within the robot; its own link carries it."""
+        """``[src, dst, bytes]`` names the nodes within the robot; a link of its own joining
+        both carries it (the first the description lists)."""
         _, dst, data = env.payload
-        if dst not in ETHERNET_NODES or dst == src:
+        shared = [j for j in self._links_of[src] if j in self._links_of.get(dst, ())] if dst != src else []
+        if not shared:
             self.undeliverable += 1
             return
-        arrival = self.links[robot - 1].transmit(env.t_ns, src, dst, len(data))
+        link = self.links[(robot - 1) * len(self.topology.ethernet) + shared[0]]
+        arrival = link.transmit(env.t_ns, src, dst, len(data))
         if arrival is not None:
-            self._push(arrival, fleet.role(dst, robot), env)
+            self._push(arrival, self.topology.role(dst, robot), env)
 
     def lose(self, role: str, t_ns: int) -> None:
         """A dead node: its controller off the bus, what was on its way to it dropped, and
-        (the PSoC) its H-bridge inputs released at that instant, so the motors coast."""
+        its wired outputs in their safe state at that instant (its type says which)."""
         self.lost.add(role)
         self.undeliverable += len(self._queues.pop(role, ()))
         name, robot = self._where.get(role, (role, 0))
-        if name in CAN_NODES and robot:
-            self.buses[robot - 1].inject("unplug", node=name)
-        if name == WIRED:
-            self.route(role, [Envelope(t_ns, SIGNAL, ["bridge", [wheel, 0.0, 1, False]]) for wheel in range(3)])
+        b = self.bus_index(role)
+        if b is not None:
+            self.buses[b].inject("unplug", node=name)
+        if robot and name in self._safe_outputs:
+            self.route(role, self._safe_outputs[name](t_ns))
 
     def _push(self, t_ns: int, dst: str, env: Envelope) -> None:
-        if dst in self.lost:
+        if dst in self.lost or dst is None:
             self.undeliverable += 1
             return
         heapq.heappush(self._queues.setdefault(dst, []), (t_ns, _KIND_ORDER[env.kind], self._seq, env))
         self._seq += 1
 
 
+def _can_bus(bus: BusSpec, scenario: dict[str, Any], seed: int, robot: int) -> CanMedium:
+    """Robot ``robot``'s ``bus``: the description's settings under the scenario's table of its name."""
+    table = deep_merge(bus.settings, section(scenario, bus.name))
+    check_keys(table, CAN_KEYS, bus.name)
+    options = {}
+    if "bitrate" in table:
+        options["bitrate"] = require_number(table["bitrate"], f"{bus.name}.bitrate", integer=True)
+    tx_order, tx_buffers = table.get("tx_order", {}), table.get("tx_buffers", {})
+    medium = CanMedium(seed=seed, faults=_faults_of(table.get("faults"), robot), **options)
+    for node in (*bus.members, TOOLS):
+        medium.attach(node, tx_order=tx_order.get(node, "priority"), tx_buffers=tx_buffers.get(node, 3),
+                      listen_only=(node == TOOLS))
+    return medium
+
+
 def _faults_of(faults: Any, robot: int) -> Any:
-    """``[can.faults]`` for robot ``robot``'s bus: the rates for every bus, the injected
-    faults only where their ``robot`` (default 1) says."""
+    """``faults`` for robot ``robot``'s bus: the rates for every robot's, the injected faults
+    only where their ``robot`` (default 1) says."""
     if not isinstance(faults, dict) or not isinstance(faults.get("injected"), list):
         return faults
     mine = [{k: v for k, v in entry.items() if k != "robot"} for entry in faults["injected"]

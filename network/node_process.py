@@ -21,11 +21,10 @@ from typing import Callable
 
 import zenoh
 
-from network import fleet, keys
-from network.errors import UserError
+from network import fleet, keys, topology
+from network.errors import ConfigError, UserError
 from network.host import ParticipantHost
 from network.malformed import MalformedCount
-from network.participant import Participant
 from network.process import (base_arguments, client_config_for, open_session, read_scenario, resolve_endpoints,
                              setup_logging, stop_event)
 from network.profile import WallProfile
@@ -34,13 +33,26 @@ from network.window import ProtocolError, decode_grant, encode_done
 POLL_S = 0.05
 
 
-def main(role: str, description: str, factory: Callable[..., Participant],
-         argv: list[str] | None = None) -> int:
-    args = base_arguments(role, description).parse_args(argv)
-    name = role                     # psoc, mbed or netpc within its robot; psoc2 is robot 2's
-    if name in fleet.ROBOT_NODES:
-        role = fleet.role(name, args.robot)
+def main(node: str | None = None, argv: list[str] | None = None) -> int:
+    """Run one node of the run's network in this process (``--role NODE [--robot K]``;
+    ``node`` fixes the role, as a node package's own ``__main__`` may)."""
+    parser = base_arguments(None, "One node of an emulated network: its participant under the hub's grants")
+    argv = sys.argv[1:] if argv is None else argv
+    args = parser.parse_args(argv if node is None or "--role" in argv else ["--role", node, *argv])
+    if node is not None and args.role != node:
+        parser.error(f"--role {args.role}: this command runs node {node}")
+    try:
+        net = topology.read(args.run_dir)
+        spec = net.node(args.role) if args.role in (n.name for n in net.nodes) else None
+    except ConfigError as err:
+        setup_logging(args.role).error("%s", err)
+        return 2
+    role = args.role if spec is None or spec.shared else net.role(args.role, args.robot)
     log = setup_logging(role)
+    if spec is None:
+        log.error("network %s has no node %r (its nodes: %s)", net.name, args.role,
+                  ", ".join(n.name for n in net.nodes))
+        return 2
     try:
         resolve_endpoints(args)
     except UserError as err:
@@ -48,14 +60,16 @@ def main(role: str, description: str, factory: Callable[..., Participant],
         return 2
     stopping = stop_event()
     scenario = read_scenario(args.run_dir)
-    if name in fleet.ROBOT_NODES:
-        robots = fleet.robot_count(scenario)
-        if not 1 <= args.robot <= robots:
-            log.error("--robot %d: this run's fleet has robots 1..%d", args.robot, robots)
-            return 2
-        participant = fleet.build_node(factory, name, scenario, args.run_dir, args.robot)
-    else:
-        participant = factory(scenario=scenario, run_dir=args.run_dir)
+    robots = fleet.robot_count(scenario)
+    if not 1 <= args.robot <= (1 if spec.shared else robots):
+        log.error("--robot %d: %s", args.robot, f"this run's fleet has robots 1..{robots}" if not spec.shared
+                  else f"node {spec.name} is shared by the whole fleet: it takes no --robot")
+        return 2
+    try:
+        participant = topology.build(net, role, scenario, args.run_dir)
+    except ConfigError as err:
+        log.error("%s", err)
+        return 2
     host = ParticipantHost(participant)
     grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     status_queries: queue.Queue[zenoh.Query] = queue.Queue()
@@ -142,4 +156,4 @@ def _node_time_ns(participant) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit("run a node with python -m nodes.psoc (or plant, nodes.mbed, nodes.netpc)")
+    sys.exit(main())

@@ -1,9 +1,14 @@
-"""The seam every emulated device sits behind: plant, psoc, mbed, netpc.
+"""The seam every emulated device sits behind: a node type is a Participant subclass.
 
 A participant is a deterministic model that advances in windows of virtual time.
 It never reads the wall clock and never talks to another participant directly:
 everything it sends leaves through ``advance``'s return value and reaches its
-receivers through the hub's media models.
+receivers through the hub's media models, as the network description wires them.
+
+The class attributes are what the backplane needs to know of a node type, without
+building one: whether it is the passive participant (the world, answering reads),
+whether it stops before reads of that world, what its outputs become when it is lost,
+and which scenario tables it reads. ``docs/extending.md`` walks through writing one.
 """
 
 from __future__ import annotations
@@ -11,14 +16,45 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from network.malformed import MalformedCount
 from network.window import Envelope, Step
 
 
 class Participant(ABC):
+    """A node of the network (see the module doc). Built as ``cls(scenario=, run_dir=)``:
+    ``scenario`` is the scenario as this node sees it (in a fleet: its own robot's mission
+    steps and ``scenario["robot"] = {"index", "count", "start"}``; the network
+    description's ``settings`` of the node as ``scenario["node"]``), ``run_dir`` the folder
+    its files go into (None: write no files)."""
+
     role: str = ""
+    #: answers reads and takes pin changes, never sends by itself (the world)
+    passive: ClassVar[bool] = False
+    #: ends its window before each read of the passive participant (``Step.sample_ns``)
+    #: and waits for the sample, which comes as ``[READING, frame]`` at that instant
+    reads_passive: ClassVar[bool] = False
+    #: the scenario tables this type reads (a misspelt table is refused against these)
+    scenario_sections: ClassVar[tuple[str, ...]] = ()
+    #: keys of the scenario's ``[fleet]`` table this type reads
+    fleet_keys: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def outputs_when_lost(cls, t_ns: int) -> list[Envelope]:
+        """What this node's wired outputs become at ``t_ns`` when its process dies: the
+        hardware's safe state (released H-bridge inputs, say). Default: they hold."""
+        return []
+
+    @classmethod
+    def check_scenario(cls, scenario: dict[str, Any]) -> None:
+        """Refuse a scenario this type cannot run with a ConfigError naming the key, before
+        any node is built (cheap checks only; building the node checks the rest)."""
+
+    @classmethod
+    def takes_input(cls) -> bool:
+        """Whether outside inputs (``axebot goal``) may be sent to this node type."""
+        return cls.external_input is not Participant.external_input
 
     @cached_property
     def malformed(self) -> MalformedCount:
@@ -43,8 +79,10 @@ class Participant(ABC):
         """A JSON-able snapshot for ``axebot status``; called from another thread."""
         return {}
 
-    def external_input(self, request: dict[str, Any]) -> dict[str, Any]:
-        """An input from outside the emulation (a CLI goal), at the instant the hub admitted it."""
+    def external_input(self, t_ns: int, request: dict[str, Any]) -> dict[str, Any]:
+        """An input from outside the emulation (a CLI goal), at the instant ``t_ns`` the hub
+        admitted it; the node's ``advance`` calls it for each INPUT envelope and sends the
+        answer back as a REPLY. Override it to take inputs."""
         raise ValueError(f"{self.role} takes no external input")
 
     def close(self) -> None:  # noqa: B027 - an optional hook: most participants write no files

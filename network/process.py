@@ -14,23 +14,28 @@ from typing import Any
 
 import zenoh
 
-from network import access, fleet, runs, tls, zenoh_config
+from network import access, runs, tls, zenoh_config
 from network.errors import UserError
 
 # where a node on another host finds its router when no --router is given
 ROUTER_ENV = "AXEBOT_ROUTER"
 
 
-def base_arguments(role: str, description: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=f"axebot-{role}", description=description)
+def base_arguments(role: str | None, description: str) -> argparse.ArgumentParser:
+    """The options every process takes; ``role`` None: a node process, which is told its
+    node (``--role NAME``, a node of the run's network) and robot (``--robot K``)."""
+    parser = argparse.ArgumentParser(prog=f"axebot-{role or 'node'}", description=description)
     # --role makes each process's job visible in `ps` even though all are `python -m`
-    parser.add_argument("--role", default=role, choices=[role])
+    if role is None:
+        parser.add_argument("--role", required=True, metavar="NODE", help="the node of the run's network to run")
+    else:
+        parser.add_argument("--role", default=role, choices=[role])
     parser.add_argument("--run-dir", required=True, type=Path)
     parser.add_argument("--router", default=None,
                         help=f"the router's endpoint: tcp/127.0.0.1:<port> on the hub's host, tls/ADDR:PORT from "
                              f"another (default: ${ROUTER_ENV}, else the run.json router)")
     parser.add_argument("--key-prefix", default=None, help="axebot/<run-id> (default: from run.json)")
-    if role in fleet.ROBOT_NODES:
+    if role is None:
         parser.add_argument("--robot", type=int, default=1, metavar="K",
                             help="which robot of a fleet this node belongs to (default 1)")
     return parser

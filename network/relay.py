@@ -33,7 +33,8 @@ def relay_config(run_dir: Path, prefix: str, listen: list[str], hub: str, hub_na
         raise UserError(f"--connect {hub}: a relay joins the hub over tls/ADDR:PORT, which is how it knows "
                         "the hub's link (by its certificate)")
     server = tls.server_files(run_dir, "relay") if any(map(zenoh_config.is_tls, listen)) else None
-    return zenoh_config.router_config(listen[0], access.dictionary_file(run_dir), access.relay_acl(prefix, hub_name, access.run_nodes(run_dir)),
+    rules = access.relay_acl(prefix, hub_name, *access.run_roles(run_dir))
+    return zenoh_config.router_config(listen[0], access.dictionary_file(run_dir), rules,
                                       listen=listen[1:], connect=[hub], server_tls=server, ca=tls.ca_file(run_dir),
                                       credential=access.credential(run_dir, access.RELAY))
 

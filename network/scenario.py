@@ -1,6 +1,6 @@
 """Scenario files: the robot, its firmware, the network and the experiment as data.
 
-A scenario is a TOML file under ``network/scenarios/`` (or any path). It may list other
+A scenario is a TOML file among the built-in ones (``axebot/scenarios/``) or any path. It may list other
 files in ``include = [...]`` (paths relative to itself, or names of the built-in
 files such as ``"point.toml"``); included tables are merged
 first, then the including file overrides them key by key: tables merge, and arrays (a
@@ -8,7 +8,7 @@ goal's ``[x, y, theta]``, a CAN fault list) are replaced whole. Two keys are dif
 (:func:`merge_layer`):
 
 - ``[[mission]]`` steps add up: the steps of the included files, in include order, then
-  the file's own (the NetPC runs them by ``at_s``), because a user who includes
+  the file's own (the node taking inputs runs them by ``at_s``), because a user who includes
   ``point.toml`` and writes one more step means one more step. A file that starts with
   ``replace_mission = true`` drops the included steps and keeps only its own.
 - ``description`` describes one file: an included file's is not inherited (the plots
@@ -26,20 +26,37 @@ from __future__ import annotations
 import copy
 import difflib
 import tomllib
-from importlib import resources
+from importlib import metadata, resources
 from pathlib import Path
 from typing import Any, Iterable
 
 from network.errors import ConfigError
 
-# Package data, so an installed wheel finds them as a source checkout does. A wheel is
-# installed unzipped, so the resource is a real directory that includes resolve against.
-SCENARIO_DIR = Path(str(resources.files("network") / "scenarios"))
+SCENARIO_GROUP = "axebot.scenarios"
+
+
+def _scenario_dirs() -> list[Path]:
+    """The folders of built-in scenarios: each package registers one under the entry point
+    group ``axebot.scenarios`` (its value a package whose folder holds the TOML files; this
+    project's own is named ``axebot``). Package data, so an installed wheel finds them as a
+    source checkout does; a wheel is installed unzipped, so each is a real directory that
+    includes resolve against."""
+    entries = sorted(metadata.entry_points(group=SCENARIO_GROUP), key=lambda ep: (ep.name != "axebot", ep.name))
+    return [Path(str(resources.files(ep.value))) for ep in entries]
+
+
+SCENARIO_DIRS = _scenario_dirs()
+SCENARIO_DIR = SCENARIO_DIRS[0] if SCENARIO_DIRS else Path(".")
+
+
+def builtin_file(name: str) -> Path | None:
+    """A built-in scenario file by its name in its folder (``point.toml``, ``base/network.toml``)."""
+    return next((d / name for d in SCENARIO_DIRS if (d / name).exists()), None)
 
 
 def builtin_names() -> list[str]:
-    """The network scenarios shipped in ``network/scenarios/`` (not the task sets for ``axebot schedule``)."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml") if "[[task]]" not in p.read_text())
+    """The network scenarios shipped (not the task sets for ``axebot schedule``)."""
+    return sorted({p.stem for d in SCENARIO_DIRS for p in d.glob("*.toml") if "[[task]]" not in p.read_text()})
 
 
 def resolve(name_or_path: str | Path) -> Path:
@@ -47,8 +64,8 @@ def resolve(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.suffix == ".toml" and path.exists():
         return path.resolve()
-    builtin = SCENARIO_DIR / f"{name_or_path}.toml"
-    if builtin.exists():
+    builtin = builtin_file(f"{name_or_path}.toml")
+    if builtin is not None:
         return builtin
     raise ConfigError(
         f"scenario {str(name_or_path)!r} not found: give a TOML file or one of "
@@ -95,12 +112,12 @@ def _merge_includes(raw: dict[str, Any], base_dir: Path, seen: tuple[Path, ...])
         includes = [includes]
     if not isinstance(includes, list) or not all(isinstance(inc, str) for inc in includes):
         raise ConfigError(f"include = {includes!r}: give a file name or a list of file names, "
-                          'e.g. include = ["base/plant.toml"]')
+                          'e.g. include = ["base/network.toml"]')
     merged: dict[str, Any] = {}
     for inc in includes:
         path = (base_dir / inc).resolve()
-        if not path.exists() and (SCENARIO_DIR / inc).exists():
-            path = (SCENARIO_DIR / inc).resolve()   # a user's file may include a built-in by name
+        if not path.exists() and builtin_file(inc) is not None:
+            path = builtin_file(inc).resolve()      # a user's file may include a built-in by name
         merged = merge_layer(merged, _load_with_includes(path, seen))
     merged.pop("description", None)
     return merge_layer(merged, raw)

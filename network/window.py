@@ -7,7 +7,7 @@ payload: Zenoh's own (wall-clock HLC) timestamps never order anything here.
 
 A participant may end its window early (``Done.reached_ns < t_end``): after the
 instant of its first send on a shared medium (a reply could come back before
-``t_end``), or before an input read whose plant sample it does not have yet
+``t_end``), or before an input read whose sample of the world it does not have yet
 (``Done.sample_ns``). ``Done.lookahead_ns`` is the earliest instant at which it
 can next send anything, assuming it gets no new input. docs/design.md §3 states
 the rules the hub builds on these and why no message is ever delivered late.
@@ -26,7 +26,9 @@ import msgpack
 # message kinds crossing the hub
 CAN = "can"        # payload: [arbitration_id, is_extended, is_remote, dlc, data]
 ETH = "eth"        # payload: [src, dst, bytes]
-SIGNAL = "sig"     # payload: [signal_name, value]: wires between plant and PSoC pins
+SIGNAL = "sig"     # payload: [pin, value]: a node's wired pins (network/media.py), or one of:
+READ = "read"        # [READ, None, robot]: the hub asks the passive participant for robot's sample
+READING = "reading"  # [READING, frame, robot] its answer; [READING, frame] as the robot's reader gets it
 INPUT = "in"       # payload: [request_id, {fields}]: an outside request (a CLI goal) admitted by the hub
 REPLY = "re"       # payload: [request_id, {answer}]: the participant's answer to an INPUT
 

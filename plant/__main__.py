@@ -1,6 +1,7 @@
+"""``python -m plant``: the run's node ``plant`` (``python -m network.node_process --role plant``)."""
+
 import sys
 
 from network.node_process import main
-from plant.participant import PlantNode
 
-sys.exit(main("plant", "AxeBot plant: rigid body, motors, encoders and sensors", PlantNode))
+sys.exit(main("plant"))

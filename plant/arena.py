@@ -2,7 +2,7 @@
 
 A polygon of three or more points is closed (last point joined to the first); a
 polygon of two points is a single wall segment. The default room is in
-``network/scenarios/base/plant.toml`` (``[plant.arena] walls``).
+``axebot/scenarios/base/plant.toml`` (``[plant.arena] walls``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The ``[plant]`` section of a scenario, read into typed, validated parameters.
 
 Every number the physics uses comes from here (values, units and sources are in
-``network/scenarios/base/plant.toml``). Each sub-table is one frozen dataclass whose field
+``axebot/scenarios/base/plant.toml``). Each sub-table is one frozen dataclass whose field
 names are the TOML keys; a field's metadata gives its range. An unknown or missing
 key, or a value out of range, raises :class:`network.errors.ConfigError` naming it.
 """
@@ -165,7 +165,7 @@ class PlantParams:
 
 
 def base_section() -> dict[str, Any]:
-    """The ``[plant]`` table of ``network/scenarios/base/plant.toml`` (no scenario given)."""
+    """The ``[plant]`` table of ``axebot/scenarios/base/plant.toml`` (no scenario given)."""
     return load(BASE_FILE)["plant"]
 
 

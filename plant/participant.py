@@ -5,9 +5,9 @@ The plant never sends by itself. Every signal names its robot k (1-based):
 
 * ``Envelope(t, "sig", [name, value, k])``: a pin change of robot k's PSoC (``bridge``,
   ``gp2d02_start``, ``cmps03_write``), applied at its own instant;
-* ``Envelope(t, "sig", ["sample", None, k])``: robot k's PSoC is about to read its inputs
+* ``Envelope(t, "sig", [READ, None, k])``: robot k's PSoC is about to read its inputs
   at t (the hub puts it after that instant's pin changes). The plant integrates the world
-  to t and answers ``Envelope(t, "sig", ["sensors", frame, k])`` with robot k's sensor frame
+  to t and answers ``Envelope(t, "sig", [READING, frame, k])`` with robot k's sensor frame
   (encoder counts, accelerometer volts, compass registers, latched GP2D02 bytes), so the
   read sees the robot at its own instant. Requests of one instant are answered in the order
   they came.
@@ -31,7 +31,7 @@ from network.fleet import robot_dir
 from network.participant import Participant, RecordFile, run_file
 from network.rounding import rounded
 from network.scenario import section
-from network.window import SIGNAL, Envelope, Step
+from network.window import READ, READING, SIGNAL, Envelope, Step
 from plant.model import Plant
 from plant.world import World
 
@@ -39,7 +39,6 @@ SAMPLE_NS = 10_000_000
 TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "u_mps", "v_mps", "omega_radps",
                  "wheel1_radps", "wheel2_radps", "wheel3_radps")
 PIN_SIGNALS = ("bridge", "gp2d02_start", "cmps03_write")
-SAMPLE = "sample"
 FLEET_FILE = "fleet.json"
 
 
@@ -48,7 +47,11 @@ def make_world(scenario: dict[str, Any]) -> World:
 
 
 class PlantNode(Participant):
+    """Node type ``axebot-plant``: the world of one or more AxeBots (passive, shared)."""
+
     role = "plant"
+    passive = True
+    scenario_sections = ("plant",)
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         self.world = make_world(scenario)
@@ -76,8 +79,8 @@ class PlantNode(Participant):
             if signal is None:
                 continue
             name, value, k = signal
-            if name == SAMPLE:
-                outbox.append(Envelope(env.t_ns, SIGNAL, ["sensors", self.sensor_frame(k), k]))
+            if name == READ:
+                outbox.append(Envelope(env.t_ns, SIGNAL, [READING, self.sensor_frame(k), k]))
             else:
                 self._apply(env.t_ns, name, value, k)
         self._run_to(t_end_ns)
@@ -91,9 +94,9 @@ class PlantNode(Participant):
         name, value, k = payload
         if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= len(self.world):
             return self._drop(env.t_ns, f"signal for robot {k!r:.20}: the world has robots 1..{len(self.world)}")
-        if name == SAMPLE and value is not None:
+        if name == READ and value is not None:
             return self._drop(env.t_ns, f"sample request with a value {value!r:.40}: expected None")
-        if name != SAMPLE and name not in PIN_SIGNALS:
+        if name != READ and name not in PIN_SIGNALS:
             return self._drop(env.t_ns, f"unknown signal {name!r:.40}")
         return name, value, k
 

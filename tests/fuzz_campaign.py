@@ -31,7 +31,7 @@ import msgpack
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from network.can import codec
+from nodes.contract import can_frames as codec
 
 WALL_BOUND_S = 20.0      # one input that takes longer than this is a hang
 ROBOT_IDS = sorted({m.frame_id for m in codec.database().messages})
@@ -278,7 +278,7 @@ def scenario_target(examples: int, tmp: Path) -> Result:
 def codec_target(examples: int) -> Result:
     """The decoders every node runs on what arrives: CAN frames (DBC), Ethernet messages
     (schema), grants and dones (window protocol). Each raises only its own refusal."""
-    from network.ethernet import schema
+    from nodes.contract import ethernet as schema
     from network.window import ProtocolError, decode_done, decode_grant
 
     frames = st.tuples(st.sampled_from(HOSTILE_IDS), st.integers(0, 8), st.binary(max_size=8),

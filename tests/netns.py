@@ -27,9 +27,12 @@ import sys
 import time
 from pathlib import Path
 
-from axebot.launcher import ROLE_MODULES
-from network import fleet
-from network.roles import ALL as ROLES, NODES
+from axebot.launcher import NODE_MODULE
+from network import fleet, topology
+from axebot.networks import resolve
+
+NODES = resolve("axebot").roles()
+ROLES = ("hub", *NODES)
 
 REPO = Path(__file__).resolve().parent.parent
 ZENOH_PORT = 7447        # every namespace has its own ports: no clash with the machine's
@@ -194,10 +197,11 @@ class HostsRun:
             self._spawn(relay, relay, [py, "-m", "network.relay", "--run-dir", str(self.run_dir),
                                        "--listen", self.relay_endpoint(relay), "--connect", self.endpoint])
         scenario = json.loads((self.run_dir / "scenario.json").read_text())
-        for role in fleet.nodes(fleet.robot_count(scenario)):
+        net = topology.read(self.run_dir)
+        for role in net.roles(fleet.robot_count(scenario)):
             router = self.relay_endpoint(self.via[role]) if role in self.via else self.endpoint
-            name, robot = fleet.split(role)
-            self._spawn(role, self.host_of(role), [py, "-m", ROLE_MODULES[name], "--role", name,
+            name, robot = net.split(role)
+            self._spawn(role, self.host_of(role), [py, "-m", NODE_MODULE, "--role", name,
                                                    "--run-dir", str(self.run_dir), "--router", router,
                                                    *(["--robot", str(robot)] if robot > 1 else [])])
 

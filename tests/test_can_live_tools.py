@@ -27,7 +27,7 @@ from pathlib import Path
 import can
 import pytest
 
-from network.can.codec import FrameError, decode
+from nodes.contract.can_frames import FrameError, decode
 from network.can.socketcand import RAWMODE_SETTLE_S, SocketcandServer
 from tests.netutil import BIN, LiveRun, axebot, pid_alive, port_free, wait_for
 
@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow
 PY = sys.executable
 CANTOOLS = str(BIN / "cantools")
 REPO = Path(__file__).resolve().parents[1]
-DBC = REPO / "network" / "can" / "axebot.dbc"
+DBC = REPO / "nodes" / "contract" / "axebot.dbc"
 ROWS, COLS = 40, 120
 ODOMETRY_PERIOD_S = 0.050                       # GenMsgCycleTime of OdometryPose (T_C)
 LOG_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]+)#([0-9A-F]*)")

@@ -9,6 +9,7 @@ from network.can.frame import IFS_BITS, frame_length_bits
 from network.can.medium import CanMedium, ErrorFrame, FrameDelivered, TxConfirmed
 from network import scenario
 from network.errors import ConfigError
+from axebot.networks import resolve
 from network.media import Media
 
 BIT = 1000   # ns at 1 Mbit/s
@@ -60,10 +61,10 @@ def test_a_scenario_runs_at_every_bitrate_the_medium_times(bitrate):
     # the scenario's media once allowed only four of these, refusing 800 kbit/s the medium times
     sc = scenario.load("idle")
     sc["can"]["bitrate"] = bitrate
-    assert Media(sc, seed=1).can.bit_ns == 10**9 // bitrate
+    assert Media(resolve("axebot"), sc, seed=1).can.bit_ns == 10**9 // bitrate
     sc["can"]["bitrate"] = 300_000
     with pytest.raises(ConfigError, match="can.bitrate = 300000"):
-        Media(sc, seed=1)
+        Media(resolve("axebot"), sc, seed=1)
 
 
 def test_simultaneous_pending_lowest_id_first_and_ifs_gap():

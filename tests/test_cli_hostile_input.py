@@ -109,9 +109,9 @@ def test_replay_corrupt_hub_stats(tmp_path, capsys):
 
 @pytest.mark.parametrize("line, match", [
     ('{"t_ns": 5, "cmd": "goal"}', "a 'goal' line needs its 'goal' value"),
-    ('{"t_ns": 5, "cmd": "melt", "melt": 1}', "cmd must be one of"),
+    ('{"t_ns": 5, "cmd": "melt", "melt": 1}', "mission[0].melt: unknown key"),
     ('{"t_ns": 5, "cmd": "fault", "fault": "unplug"}', "fault must be an object"),
-    ('{"t_ns": 5, "goal": [1, 2]}', "goal must be"),
+    ('{"t_ns": 5, "goal": [1, 2]}', "mission[0].goal: expected [x_m, y_m, theta_rad]"),
     ('{"t_ns": "5", "goal": [0, 0, 0]}', "t_ns"),
     ('{"t_ns": 5, "goal": [0, 0, 0]', "not JSON"),
     ('[5]', "expected a JSON object"),

@@ -19,8 +19,10 @@ import pytest
 import yaml
 
 from axebot.launcher import free_loopback_port
-from network.roles import NODES
+from axebot.networks import resolve
 from tests.netutil import AXEBOT, port_free, wait_for
+
+NODES = resolve("axebot").roles()
 
 REPO = Path(__file__).resolve().parent.parent
 COMPOSE = REPO / "compose.yaml"
@@ -131,3 +133,23 @@ def test_every_service_command_runs_locally_and_the_network_completes(compose, t
     for port in (env["AXEBOT_ZENOH_PORT"], env["AXEBOT_CAN_PORT"], env["AXEBOT_TLS_PORT"]):
         assert port_free(int(port))
     assert '"state": "finished"' in (run_dir / "run.json").read_text()
+
+
+def test_the_shipped_compose_file_is_what_axebot_compose_writes_for_axebot():
+    out = subprocess.run([AXEBOT, "compose"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == COMPOSE.read_text()
+
+
+def test_a_fleet_compose_file_has_a_service_for_every_robot_node(tmp_path):
+    out = subprocess.run([AXEBOT, "compose", "--robots", "3", "-o", str(tmp_path / "fleet.yaml")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    services = yaml.safe_load((tmp_path / "fleet.yaml").read_text())["services"]
+    fleet_roles = resolve("axebot").roles(3)
+    assert set(services) == {"prepare", "hub", "relay", *fleet_roles}
+    assert "--robots 3" in services["prepare"]["command"]
+    assert services["mbed3"]["command"].split()[-4:] == ["--robot", "3", "--run-dir", "runs/compose"]
+    assert "--robot" not in services["plant"]["command"]       # the world is shared by the fleet
+    bad = subprocess.run([AXEBOT, "compose", "--robots", "9"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

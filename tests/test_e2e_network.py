@@ -14,14 +14,16 @@ from pathlib import Path
 
 import pytest
 
-from network import roles
-from network.can import codec
+from axebot.networks import resolve
+from nodes.contract import can_frames as codec
 from nodes.psoc import TRACE_FILE
 from nodes.rtos.trace import read_trace
 from tests.figures import colour_mask, counts
 from tests.netutil import LiveRun, axebot, pid_alive, port_free, running, wait_for
 
 pytestmark = pytest.mark.slow
+
+ROLES = ("hub", *resolve("axebot").roles())
 
 
 def _pose_error(pose: dict, goal: tuple[float, float, float]) -> tuple[float, float]:
@@ -36,7 +38,7 @@ def live(tmp_path_factory):
 
 def test_every_role_is_its_own_process_with_its_role_on_the_command_line(live):
     pids = live.info()["pids"]
-    assert sorted(pids) == sorted(roles.ALL)
+    assert sorted(pids) == sorted(ROLES)
     for role, pid in pids.items():
         cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         assert b"-m" in cmdline and b"--role" in cmdline and role.encode() in cmdline
@@ -46,7 +48,7 @@ def test_zenoh_sessions_are_loopback_only_without_scouting(live):
     info = live.info()
     router = info["router"]
     assert re.fullmatch(r"tcp/127\.0\.0\.1:\d+", router)
-    for role in roles.ALL:
+    for role in ROLES:
         cfg = json.loads((live.run_dir / "zenoh" / f"{role}.json").read_text())
         assert cfg["scouting/multicast/enabled"] is False
         assert cfg["scouting/gossip/enabled"] is False
@@ -85,7 +87,7 @@ def test_bad_goals_get_one_line_exit_2_and_nothing_is_sent(live, args, message):
 def test_goal_from_the_cli_reaches_the_robot_and_converges(live):
     out = axebot("goal", "2", "3", "4", "--run-dir", str(live.run_dir))
     assert out.returncode == 0, out.stderr
-    assert "sent by the NetPC node" in out.stdout
+    assert "sent by the netpc node" in out.stdout
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
         status = live.status()
@@ -275,7 +277,7 @@ def test_status_answers_from_every_role_while_a_run_races_at_full_speed(tmp_path
         seen, frames = [], []
         for _ in range(6):
             status = run.status()
-            assert all(status["nodes"][role]["alive"] for role in roles.ALL)
+            assert all(status["nodes"][role]["alive"] for role in ROLES)
             assert "t_virtual_s" in status["nodes"]["psoc"] and status["ground_truth"] is not None
             seen.append(status["t_virtual_s"])
             frames.append(status["nodes"]["hub"]["can"]["frames"])

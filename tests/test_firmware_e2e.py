@@ -9,7 +9,7 @@ import time
 import can
 import pytest
 
-from network.can import codec
+from nodes.contract import can_frames as codec
 from nodes.psoc import TRACE_FILE
 from nodes.rtos.trace import read_trace
 from tests.figures import colour_mask, counts

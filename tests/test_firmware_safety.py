@@ -13,7 +13,7 @@ import can
 import pytest
 
 from network import scenario as scenarios
-from network.can import codec
+from nodes.contract import can_frames as codec
 from network.errors import ConfigError
 from axebot.inline import InlineRun
 from nodes.psoc.config import load_psoc_config

@@ -1,4 +1,4 @@
-"""A fleet end to end, inline: network/scenarios/swap.toml (two robots swap places head-on),
+"""A fleet end to end, inline: axebot/scenarios/swap.toml (two robots swap places head-on),
 the same swap without the NetPC's avoidance, a fleet of three, and a one-robot [fleet].
 
 Each inline run is the whole network in this process (``axebot.inline.InlineRun``), so

@@ -45,7 +45,7 @@ def run_status(run: LiveRun, *args: str) -> dict:
 def test_a_goal_reaches_the_robot_it_names_and_a_robot_that_does_not_exist_is_refused(driven_fleet):
     _, answers = driven_fleet
     assert answers["goal"].returncode == 0, answers["goal"].stderr
-    assert "robot 2's NetPC node" in answers["goal"].stdout
+    assert "robot 2's netpc node (netpc2)" in answers["goal"].stdout
     bad = answers["bad_robot"]
     assert bad.returncode == 2 and "robots 1..2" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
     assert answers["status2"]["robot"] == 2

@@ -27,6 +27,7 @@ from network import scenario as scenarios
 GOLDEN = Path(__file__).with_name("golden_run_hashes.json")
 RUNS = {"point": 8.0, "circle": 8.0, "swap": 6.0}   # scenario: virtual seconds
 SKIPPED = {"run.json", "router_users.txt"}
+ADDED = {"network.json"}     # files a run has written since the hashes were recorded
 WALL_CLOCK_STATS = ("real_time_factor", "paced_lag")
 
 
@@ -51,7 +52,8 @@ def run_hashes(run_dir: Path) -> dict[str, str]:
     out = {}
     for path in sorted(run_dir.rglob("*")):
         rel = path.relative_to(run_dir).as_posix()
-        if not path.is_file() or path.name in SKIPPED or path.suffix == ".png" or rel.startswith("credentials/"):
+        if (not path.is_file() or path.name in SKIPPED or path.name in ADDED or path.suffix == ".png"
+                or rel.startswith("credentials/")):
             continue
         if path.name == "run.mcap":
             out[rel] = _hash_mcap(path)
@@ -73,7 +75,9 @@ def run_scenario(name: str, run_dir: Path) -> dict[str, str]:
 @pytest.mark.parametrize("name", sorted(RUNS))
 def test_every_file_of_a_built_in_run_has_its_recorded_bytes(name, tmp_path):
     golden = json.loads(GOLDEN.read_text())[name]
-    assert run_scenario(name, tmp_path / name) == golden
+    hashes = run_scenario(name, tmp_path / name)
+    assert {file: hashes.get(file) for file in golden} == golden
+    assert set(hashes) - set(golden) <= ADDED
 
 
 if __name__ == "__main__" and "--write" in sys.argv:

@@ -202,12 +202,13 @@ def test_a_fleet_with_a_host_per_robot_gives_the_files_of_the_inline_run(tmp_pat
     """swap.toml's two robots, each robot's PSoC, mbed and NetPC on a host of its own, the
     hub and the plant on a third: every robot's files are those of the same run inline."""
     from axebot.inline import InlineRun
+    from axebot.networks import resolve
     from network import fleet, scenario as scenarios
 
     with Hosts(("hub", "robot1", "robot2")) as made:
         names = list(made.made)
         run = HostsRun(made, tmp_path / "fleet", scenario="swap", duration=3.0,
-                       host_of=lambda role: "hub" if role == "plant" else f"robot{fleet.split(role)[1]}")
+                       host_of=lambda role: "hub" if role == "plant" else f"robot{resolve('axebot').split(role)[1]}")
         run.start()
         try:
             codes = run.wait(300)

@@ -26,7 +26,7 @@ from network import fleet, scenario as scenarios
 from nodes.rtos.analysis import analyse
 from nodes.rtos.trace import read_trace
 
-DBC = cantools.database.load_file(str(Path(__file__).parents[1] / "network" / "can" / "axebot.dbc"))
+DBC = cantools.database.load_file(str(Path(__file__).parents[1] / "nodes" / "contract" / "axebot.dbc"))
 DURATION_S = 2.0
 FIXED = {
     "/tf": "foxglove.FrameTransform", "/ground_truth/pose": "foxglove.PoseInFrame",

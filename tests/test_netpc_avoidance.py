@@ -1,7 +1,7 @@
 """The NetPC's world frame and its obstacle avoidance (nodes/netpc/frames.py, avoidance.py).
 
 Unit tests feed the rule and the agent synthetic messages; two inline runs of
-network/scenarios/post.toml show the robot reaching its goal past a post with the rule,
+axebot/scenarios/post.toml show the robot reaching its goal past a post with the rule,
 and hitting the post without it.
 """
 
@@ -16,7 +16,7 @@ import pytest
 
 from axebot.inline import InlineRun
 from network.errors import ConfigError
-from network.ethernet import schema
+from nodes.contract import ethernet as schema
 from network.scenario import load
 from nodes.netpc.agent import NetpcAgent
 from nodes.netpc.avoidance import Avoidance, read_params

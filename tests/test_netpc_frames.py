@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from network.errors import ConfigError
-from network.ethernet import schema
+from nodes.contract import ethernet as schema
 from network.window import ETH, Envelope
 from nodes.netpc.agent import NetpcAgent, parse_mission
 from nodes.netpc.frames import OdometryFrame

@@ -6,7 +6,7 @@ import pytest
 
 from network import scenario
 from network.errors import ConfigError, UserError
-from network.ethernet import schema
+from nodes.contract import ethernet as schema
 from network.ethernet.link import FRAME_OVERHEAD_BYTES, EthernetConfig, EthernetLink
 from network.window import CAN, ETH, Done, Envelope, Grant, decode_done, decode_grant, encode_done, encode_grant
 from nodes.netpc.goals import validate_goal

@@ -12,7 +12,7 @@ from plant.model import Plant
 from plant.params import base_section, with_values
 
 MS = 1_000_000
-WALL_X = 3.0                      # the east wall of the base arena (network/scenarios/base/plant.toml)
+WALL_X = 3.0                      # the east wall of the base arena (axebot/scenarios/base/plant.toml)
 
 
 def drive(plant, heading_rad):

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-from network.window import SIGNAL, Envelope
+from network.window import READ, READING, SIGNAL, Envelope
 from plant import kinematics
 from plant.body import RigidBody
 from plant.contact import resolve_body_contacts
@@ -218,9 +218,9 @@ def test_the_plant_answers_sample_requests_only(tmp_path):
     node = PlantNode(scenario(), tmp_path)
     step = node.advance(0, 20 * MS, [bridge(5 * MS, 1, 0, 0.5)])
     assert step.outbox == [] and step.reached_ns == 20 * MS
-    step = node.advance(20 * MS, 40 * MS, [bridge(40 * MS, 1, 1, 0.5), sig(40 * MS, "sample", None, 1)])
+    step = node.advance(20 * MS, 40 * MS, [bridge(40 * MS, 1, 1, 0.5), sig(40 * MS, READ, None, 1)])
     [answer] = step.outbox
-    assert answer.t_ns == 40 * MS and answer.kind == SIGNAL and answer.payload[0::2] == ["sensors", 1]
+    assert answer.t_ns == 40 * MS and answer.kind == SIGNAL and answer.payload[0::2] == [READING, 1]
     assert answer.payload[1]["encoders"] == list(node.plant.encoder_counts())
     assert node.plant.t_ns == 40 * MS and node.plant.state_dict()["bridge2_duty"] == 0.5
     assert set(node.status()) == {"t_virtual_s", "ground_truth", "ignored_signals", "state"}
@@ -233,11 +233,11 @@ def test_the_plant_answers_sample_requests_only(tmp_path):
 def test_a_fleet_plant_answers_each_robot_in_the_order_asked(tmp_path):
     node = PlantNode(scenario(3, [[-1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), tmp_path)
     t = 30 * MS
-    inbox = [bridge(MS, 2, 0, 0.8), sig(t, "gp2d02_start", "all", 3), sig(t, "sample", None, 3),
-             sig(t, "sample", None, 1), sig(t, "sample", None, 2)]
+    inbox = [bridge(MS, 2, 0, 0.8), sig(t, "gp2d02_start", "all", 3), sig(t, READ, None, 3),
+             sig(t, READ, None, 1), sig(t, READ, None, 2)]
     step = node.advance(0, t, inbox)
     assert [env.payload[2] for env in step.outbox] == [3, 1, 2]
-    assert all(env.t_ns == t and env.payload[0] == "sensors" for env in step.outbox)
+    assert all(env.t_ns == t and env.payload[0] == READING for env in step.outbox)
     assert [env.payload[1]["encoders"] for env in step.outbox] == \
         [list(node.world.robot(k).encoder_counts()) for k in (3, 1, 2)]
     assert step.outbox[0].payload[1]["gp2d02"] == list(node.world.robot(3).gp2d02_values())
@@ -259,9 +259,9 @@ def test_malformed_signals_are_counted_and_dropped():
     bad = [sig(t, "bridge", [0, 0.5, 1, False]),                 # no robot index
            sig(t, "bridge", [0, 0.5, 1, False], 0), sig(t, "bridge", [0, 0.5, 1, False], 3),
            sig(t, "bridge", [0, 0.5, 1, False], True), sig(t, "bridge", [0, 0.5, 1, False], "1"),
-           sig(t, "warp", 1, 1), sig(t, "sample", 0, 1), sig(t, "bridge", [7, 0.5, 1, False], 1),
+           sig(t, "warp", 1, 1), sig(t, READ, 0, 1), sig(t, "bridge", [7, 0.5, 1, False], 1),
            sig(t, "bridge", "fast", 2), sig(t, "cmps03_write", [3], 1), Envelope(t, "can", [1, 2, 3]),
-           Envelope(t, SIGNAL, "sample"), Envelope(t, SIGNAL, None)]
+           Envelope(t, SIGNAL, READ), Envelope(t, SIGNAL, None)]
     step = node.advance(0, 2 * MS, bad)
     assert step.outbox == [] and node.ignored_signals == len(bad) == node.malformed.total
     assert all(p.state_dict()["bridge1_duty"] == 0.0 for p in node.world.robots)

@@ -12,7 +12,7 @@ from nodes.psoc.peripherals.can_controller import CanController
 from nodes.psoc.peripherals.pwm import PwmBlock
 from nodes.psoc.peripherals.quaddec import QuadDec
 from nodes.psoc.peripherals.wires import PlantInputs, Wires
-from network.can import codec
+from nodes.contract import can_frames as codec
 from network.can.node_bus import WindowCanBus
 from nodes.rtos.syscalls import SampleInputs
 

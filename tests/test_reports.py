@@ -14,11 +14,13 @@ import pytest
 from PIL import Image
 
 from axebot.client import assemble_status, format_status
-from network import roles
+from axebot.networks import resolve
 from axebot.inline import InlineRun
 from axebot.report import commands, pose_figure, read_csv, summarise
 from network import runs, scenario as scenarios
 from network.rounding import rounded
+
+ROLES = ("hub", *resolve("axebot").roles())
 
 
 def _run(tmp_path: Path, text: str, duration_s: float) -> Path:
@@ -98,10 +100,10 @@ def test_status_text_shows_the_psoc_mode_its_stop_reason_and_each_tasks_deadline
     finally:
         run.close()
     status = assemble_status(runs.RunInfo(tmp_path / "run", {"run_id": "r1", "scenario": scenario["name"]}),
-                             set(roles.ALL), reports)
+                             set(ROLES), reports)
     text = format_status(status)
     # the watchdog (can_watchdog_ms 150) acts at the first kinematic check past it: within one T_C (50 ms)
-    silent_ms = int(re.search(r"  PSoC          mode watchdog_stop \(no CAN frame from the mbed for (\d+) ms\)",
+    silent_ms = int(re.search(r"  psoc          mode watchdog_stop \(no CAN frame from the mbed for (\d+) ms\)",
                               text).group(1))
     assert 150 < silent_ms <= 200
     motor = reports["psoc"]["tasks"]["motor"]

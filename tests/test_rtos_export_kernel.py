@@ -1,4 +1,4 @@
-"""Exports of a real kernel run (network/scenarios/table2.toml, 200 ms) read back."""
+"""Exports of a real kernel run (axebot/scenarios/table2.toml, 200 ms) read back."""
 
 import io
 import json

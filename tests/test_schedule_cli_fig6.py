@@ -1,4 +1,4 @@
-"""The paper's Fig. 6 pattern on network/scenarios/table2.toml (§5-§6 of the paper).
+"""The paper's Fig. 6 pattern on axebot/scenarios/table2.toml (§5-§6 of the paper).
 
 In every 50 ms kinematic period: the kinematic job (P3) runs first after its
 timer release and the motor job released at the same instant (P2) only after it;

@@ -29,7 +29,7 @@ def schedule_json(axebot, *args):
 
 
 def test_stream_and_message_buffers(axebot, tmp_path):
-    # network/scenarios/buffers.toml over 10 ms. uart (P2) computes 50 us and sends 4 bytes at
+    # axebot/scenarios/buffers.toml over 10 ms. uart (P2) computes 50 us and sends 4 bytes at
     # k ms + 50 us, k = 0..9, then sleeps to the next tick. The parser (P3) wakes only
     # when 8 bytes are in (trigger level 8): at the sends of 1, 3, 5, 7, 9 ms + 50 us it
     # preempts uart, reads the 8 bytes, computes 200 us and posts an 8-byte message,

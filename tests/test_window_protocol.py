@@ -1,10 +1,11 @@
 """The event-driven window protocol: no message is ever delivered late, whatever the
 participants do, and the result does not depend on how the windows are cut.
 
-Scripted participants stand in the four roles and talk through the real conductor
-and media (CAN medium, Ethernet link, wiring): each sends at its own random instants,
-answers some of what it receives after a random delay, and (as the PSoC) stops
-before random reads for the plant's sample. Each one checks that nothing reaches it
+Scripted participants stand in the four roles of a network of their own, declared below
+as any network is (its node types are these test classes), and talk through the real
+conductor and media (CAN medium, Ethernet link, wiring): each sends at its own random
+instants, answers some of what it receives after a random delay, and (as the PSoC)
+stops before random reads for the plant's sample. Each one checks that nothing reaches it
 after it has passed the message's instant and that every sample is of its read's
 own instant; the runs are repeated with windows chopped at random points.
 """
@@ -22,7 +23,8 @@ from network.conductor import Conductor, ConductorConfig, Pacer, ParticipantFail
 from network.host import InlineTransport
 from network.participant import Participant
 from network.media import Media
-from network.window import CAN, ETH, NEVER_NS, SIGNAL, Envelope, Step
+from network.topology import parse
+from network.window import CAN, ETH, NEVER_NS, READ, READING, SIGNAL, Envelope, Step
 
 MS = 1_000_000
 NEIGHBOURS = {"psoc": [("mbed", CAN)], "mbed": [("psoc", CAN), ("netpc", ETH)], "netpc": [("mbed", ETH)]}
@@ -102,6 +104,7 @@ class Plant(Participant):
     """Answers every sample with the pin changes it has seen, in order."""
 
     role = "plant"
+    passive = True
 
     def __init__(self) -> None:
         self.pins: list[int] = []
@@ -112,12 +115,32 @@ class Plant(Participant):
         for env in inbox:
             assert env.t_ns >= self.now and env.t_ns <= t_end_ns
             name, value, robot = env.payload
-            if name == "sample":           # a read: answered with what the pins did so far
-                out.append(Envelope(env.t_ns, SIGNAL, ["sensors", list(self.pins), robot]))
+            if name == READ:               # a read: answered with what the pins did so far
+                out.append(Envelope(env.t_ns, SIGNAL, [READING, list(self.pins), robot]))
             else:
                 self.pins.append(value)
         self.now = t_end_ns
         return Step(out, t_end_ns)
+
+
+class Reader(Scripted):
+    """The PSoC's stand-in: stops before its reads for the plant's sample."""
+
+    reads_passive = True
+
+    def __init__(self, role: str, seed: int, end_ns: int) -> None:
+        super().__init__(role, seed, end_ns, reads=True)
+
+
+def _network(plant: type = Plant):
+    here = __name__
+    return parse({"name": "scripted",
+                  "node": [{"name": "plant", "type": f"{here}:{plant.__name__}", "shared": True},
+                           {"name": "psoc", "type": f"{here}:Reader"}, {"name": "mbed", "type": f"{here}:Scripted"},
+                           {"name": "netpc", "type": f"{here}:Scripted"}],
+                  "can": [{"name": "can", "members": ["mbed", "psoc"]}],
+                  "ethernet": [{"name": "ethernet", "members": ["netpc", "mbed"]}],
+                  "wire": [{"node": "psoc", "to": "plant", "pins": ["pin"]}]})
 
 
 class ChoppingPacer(Pacer):
@@ -139,9 +162,9 @@ class ChoppingPacer(Pacer):
 
 
 def _run(seed: int, end_ns: int, chop: int | None):
-    parts = [Plant(), Scripted("psoc", seed, end_ns, reads=True), Scripted("mbed", seed, end_ns),
+    parts = [Plant(), Reader("psoc", seed, end_ns), Scripted("mbed", seed, end_ns),
              Scripted("netpc", seed, end_ns)]
-    media = Media(SCENARIO, seed)
+    media = Media(_network(), SCENARIO, seed)
     pacer = Pacer(None) if chop is None else ChoppingPacer(chop)
     conductor = Conductor(InlineTransport(parts), media, ConductorConfig(end_ns), pacer)
     pacer.conductor = conductor
@@ -181,8 +204,9 @@ class SilentPlant(Plant):
 
 
 def test_a_plant_that_answers_a_read_without_its_sample_is_named_not_waited_on_for_ever():
-    parts = [SilentPlant(), Scripted("psoc", 1, 40 * MS, reads=True), Scripted("mbed", 1, 40 * MS),
+    parts = [SilentPlant(), Reader("psoc", 1, 40 * MS), Scripted("mbed", 1, 40 * MS),
              Scripted("netpc", 1, 40 * MS)]
-    conductor = Conductor(InlineTransport(parts), Media(SCENARIO, 1), ConductorConfig(40 * MS), Pacer(None))
-    with pytest.raises(ParticipantFailed, match="plant: answered no sensor frame for the read of robot 1"):
+    conductor = Conductor(InlineTransport(parts), Media(_network(SilentPlant), SCENARIO, 1), ConductorConfig(40 * MS),
+                          Pacer(None))
+    with pytest.raises(ParticipantFailed, match="plant: answered no reading for the read of robot 1"):
         conductor.run()

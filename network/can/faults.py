@@ -6,10 +6,10 @@ Scenario form (every key optional)::
     bit_error_rate = 1e-5      # probability that any one bus bit is flipped (seeded)
     drop_acks = 0.0            # probability that no receiver drives the ACK slot
     babbling = [{node = "babbler", id = 0x000, dlc = 8, start_ms = 100, stop_ms = 200}]
-    unplug = [{node = "psoc", at_ms = 500, plug_ms = 700}]
-    receiver_error_rate = {psoc = 1e-4}   # per node: probability that it alone samples a bit wrong
-    receiver_flips = [{node = "psoc", bit = 20, at_ms = 0}]   # it samples bit 20 of its next frame wrong
-    injected = [{at_ns = 1500000000, kind = "unplug", node = "mbed"}]   # any run-time kind, exact ns
+    unplug = [{node = "board", at_ms = 500, plug_ms = 700}]
+    receiver_error_rate = {board = 1e-4}  # per node: probability that it alone samples a bit wrong
+    receiver_flips = [{node = "board", bit = 20, at_ms = 0}]  # it samples bit 20 of its next frame wrong
+    injected = [{at_ns = 1500000000, kind = "unplug", node = "gateway"}]   # any run-time kind, exact ns
 
 ``injected`` is how ``axebot replay`` gives the live faults of a run again, at the
 virtual instant the bus took them.
@@ -125,7 +125,7 @@ def schedule_from_scenario(faults: dict[str, Any] | None) -> tuple[dict[str, Any
         raise ConfigError("can.faults.bit_error_rate: must be below 1")
     per_node = faults.get("receiver_error_rate", {})
     if not isinstance(per_node, dict):
-        raise ConfigError("can.faults.receiver_error_rate: expected a table of node = probability, e.g. {psoc = 1e-4}")
+        raise ConfigError("can.faults.receiver_error_rate: expected a table of node = probability, e.g. {board = 1e-4}")
     rates["receiver_error_rate"] = {}
     for node, rate in per_node.items():
         where = f"can.faults.receiver_error_rate.{node}"

@@ -5,7 +5,7 @@ Registered under the ``can.interface`` entry point (pyproject.toml), so while
 
     python -m can.logger -i axebot -f bus.log
     python -m can.viewer -i axebot
-    cantools monitor network/can/axebot.dbc -i axebot
+    cantools monitor nodes/contract/axebot.dbc -i axebot
 
 ``channel`` picks the run: ``None`` (default) is the newest live run under
 ``runs/`` (or ``$AXEBOT_RUNS_ROOT``, or the project's own ``runs/``); a run directory
@@ -69,12 +69,19 @@ def locate_run(channel: Any = None, runs_root: str | Path | None = None) -> runs
     raise UserError(errors[0] if errors else "no live run")
 
 
-def socketcand_endpoint(info: runs.RunInfo, robot: int = 1) -> tuple[str, int, str]:
-    """Robot ``robot``'s bus: robot 1's is ``socketcand`` in run.json, a fleet's others are
-    under ``socketcand_robots`` (the hub writes them once their servers listen)."""
-    entry = info.data.get("socketcand") if robot == 1 else (info.data.get("socketcand_robots") or {}).get(str(robot))
+def socketcand_endpoint(info: runs.RunInfo, robot: int = 1, bus: str | None = None) -> tuple[str, int, str]:
+    """Robot ``robot``'s bus ``bus`` (default: the network's first): robot 1's first bus is
+    ``socketcand`` in run.json, a fleet's others are under ``socketcand_robots``, and every
+    bus of a network with several under ``socketcand_buses`` (the hub writes those once
+    their servers listen)."""
+    if bus is not None:
+        entry = ((info.data.get("socketcand_buses") or {}).get(bus) or {}).get(str(robot))
+    elif robot == 1:
+        entry = info.data.get("socketcand")
+    else:
+        entry = (info.data.get("socketcand_robots") or {}).get(str(robot))
     if not isinstance(entry, dict) or "port" not in entry:
-        whose = "" if robot == 1 else f" for robot {robot}"
+        whose = ("" if robot == 1 else f" for robot {robot}") + ("" if bus is None else f" for bus {bus!r}")
         raise UserError(f"run {info.run_id} publishes no socketcand endpoint{whose} in "
                         f"{info.run_dir / runs.RUN_FILE}")
     host = entry.get("host", "127.0.0.1")
@@ -86,10 +93,10 @@ class AxebotBus(can.BusABC):
     """A python-can bus on the emulator's live CAN medium (via its socketcand endpoint)."""
 
     def __init__(self, channel: Any = None, can_filters=None, runs_root: str | None = None, robot: int | str = 1,
-                 **kwargs: Any) -> None:
+                 bus: str | None = None, **kwargs: Any) -> None:
         try:
             info = locate_run(channel, runs_root)
-            host, port, bus_channel = socketcand_endpoint(info, int(robot))
+            host, port, bus_channel = socketcand_endpoint(info, int(robot), bus)
         except (UserError, ValueError) as err:
             raise can.CanInitializationError(
                 f"axebot: {err}. Start the emulator with 'axebot up', or pick a run with "

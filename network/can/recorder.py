@@ -32,8 +32,9 @@ def bus_timestamp(virtual_s: float, epoch_s: int = 0) -> float:
     return float(f"{epoch_s + us // 1_000_000}.{us % 1_000_000:06d}")
 
 
-class BusRecorder:
-    """Write frames as they complete on the bus: ``record(msg)`` then ``close()``."""
+class BusRecorder(can.Listener):
+    """Write frames as they complete on the bus: ``record(msg)`` then ``close()``; as a
+    python-can Listener, ``on_message_received`` and ``stop``."""
 
     def __init__(self, path: str | Path, channel: str = "can0", epoch_s: int = 0) -> None:
         self.path = Path(path)
@@ -60,8 +61,14 @@ class BusRecorder:
         if self._file is not None:
             self._file.written(t_ns)
 
+    def on_message_received(self, msg: can.Message) -> None:
+        self.record(msg)
+
     def close(self) -> None:
         self._writer.stop()
+
+    def stop(self) -> None:
+        self.close()
 
     def __enter__(self) -> "BusRecorder":
         return self

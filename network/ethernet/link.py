@@ -1,4 +1,4 @@
-"""The Ethernet link between the DIL/NetPC and the mbed, as a timing model.
+"""An Ethernet link between two or more nodes, as a timing model.
 
 Each direction is a store-and-forward channel: a message waits until the
 previous one has left, is split into frames no larger than the MTU, and each
@@ -27,12 +27,13 @@ class EthernetConfig:
     loss_rate: float = 0.0
 
     @classmethod
-    def from_scenario(cls, table: dict) -> "EthernetConfig":
-        check_keys(table, ETH_KEYS, "ethernet")
-        latency = require_number(table.get("latency_us", 200), "ethernet.latency_us", minimum=0)
-        bandwidth = require_number(table.get("bandwidth_mbps", 100), "ethernet.bandwidth_mbps", minimum=0.01)
-        mtu = require_number(table.get("mtu_bytes", 1500), "ethernet.mtu_bytes", minimum=576, integer=True)
-        loss = require_number(table.get("loss_rate", 0.0), "ethernet.loss_rate", minimum=0.0, maximum=1.0)
+    def from_scenario(cls, table: dict, name: str = "ethernet") -> "EthernetConfig":
+        """The link's settings from its scenario table (``[<name>]``)."""
+        check_keys(table, ETH_KEYS, name)
+        latency = require_number(table.get("latency_us", 200), f"{name}.latency_us", minimum=0)
+        bandwidth = require_number(table.get("bandwidth_mbps", 100), f"{name}.bandwidth_mbps", minimum=0.01)
+        mtu = require_number(table.get("mtu_bytes", 1500), f"{name}.mtu_bytes", minimum=576, integer=True)
+        loss = require_number(table.get("loss_rate", 0.0), f"{name}.loss_rate", minimum=0.0, maximum=1.0)
         return cls(int(latency * 1000), int(bandwidth * 1e6), mtu, float(loss))
 
 

@@ -1,6 +1,7 @@
+"""``python -m nodes.mbed``: the run's node ``mbed`` (``python -m network.node_process --role mbed``)."""
+
 import sys
 
 from network.node_process import main
-from nodes.mbed.gateway import MbedGateway
 
-sys.exit(main("mbed", "mbed LPC1768: Ethernet <-> CAN gateway", MbedGateway))
+sys.exit(main("mbed"))

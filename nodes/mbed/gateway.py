@@ -14,9 +14,9 @@ from typing import Any
 
 import can
 
-from network.can import codec
+from nodes.contract import can_frames as codec
 from network.can.node_bus import WindowCanBus
-from network.ethernet import schema
+from nodes.contract import ethernet as schema
 from network.participant import Participant
 from network.scenario import check_keys, require_number, section
 from network.window import CAN, ETH, NEVER_NS, Envelope, Step
@@ -53,7 +53,10 @@ _DOWNLINK = {
 
 
 class MbedGateway(Participant):
+    """Node type ``axebot-mbed``: the mbed LPC1768, the Ethernet ⇄ CAN gateway."""
+
     role = "mbed"
+    scenario_sections = ("mbed",)
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path) -> None:
         cfg = section(scenario, "mbed")
@@ -72,6 +75,8 @@ class MbedGateway(Participant):
         self.bridged = 0
         self.can_rejected = 0
         self.eth_rejected = 0
+        self.accept = codec.acceptance(scenario, "PSOC", "mbed")
+        self.can_filtered = 0
 
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
         """Deliveries and heartbeats in time order (the heartbeat first at a tie); the
@@ -131,6 +136,9 @@ class MbedGateway(Participant):
         self.bridged += 1
 
     def _from_can(self, frame: can.Message) -> None:
+        if self.accept is not None and frame.arbitration_id not in self.accept:
+            self.can_filtered += 1            # the LPC17xx acceptance filter (UM10360 §16.8) drops it
+            return
         try:
             name, signals = codec.decode(frame)
         except codec.FrameError as err:
@@ -147,4 +155,5 @@ class MbedGateway(Participant):
 
     def status(self) -> dict[str, Any]:
         return {"heartbeat": self.counter, "can_frames_bridged": self.bridged,
-                "can_frames_rejected": self.can_rejected, "eth_rejected": self.eth_rejected}
+                "can_frames_rejected": self.can_rejected, "can_frames_filtered": self.can_filtered,
+                "eth_rejected": self.eth_rejected}

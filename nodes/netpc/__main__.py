@@ -1,6 +1,7 @@
+"""``python -m nodes.netpc``: the run's node ``netpc`` (``python -m network.node_process --role netpc``)."""
+
 import sys
 
 from network.node_process import main
-from nodes.netpc.agent import NetpcAgent
 
-sys.exit(main("netpc", "DIL/NetPC 2486: the high-level agent", NetpcAgent))
+sys.exit(main("netpc"))

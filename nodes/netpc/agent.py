@@ -17,9 +17,9 @@ from collections import deque
 from pathlib import Path
 from typing import Any
 
-from network.can.codec import signal_range, value_names
+from nodes.contract.can_frames import signal_range, value_names
 from network.errors import ConfigError, UserError
-from network.ethernet import schema
+from nodes.contract import ethernet as schema
 from network.participant import Participant, run_file
 from network.scenario import check_keys, require_number
 from network.window import ETH, INPUT, NEVER_NS, REPLY, Envelope, Step
@@ -116,7 +116,16 @@ def command_value(kind: str, fields: dict[str, Any]) -> Any:
 
 
 class NetpcAgent(Participant):
+    """Node type ``axebot-netpc``: the DIL/NetPC 2486, the agent that takes goals."""
+
     role = "netpc"
+    fleet_keys = ("avoidance",)
+
+    @classmethod
+    def check_scenario(cls, scenario: dict[str, Any]) -> None:
+        """The mission and the avoidance's [fleet.avoidance] keys."""
+        parse_mission(scenario)
+        read_params(scenario)
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path) -> None:
         self.mission = parse_mission(scenario)

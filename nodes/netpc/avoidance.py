@@ -37,7 +37,7 @@ from plant.sensors.gp2d02 import distance_cm
 
 Pose = tuple[float, float, float]
 
-# key: (default, minimum, maximum); the defaults are tuned on network/scenarios/post.toml
+# key: (default, minimum, maximum); the defaults are tuned on axebot/scenarios/post.toml
 NUMBERS = {
     "carrot_m": (0.15, 0.02, 2.0),
     "trigger_m": (0.45, 0.05, 0.8),     # the GP2D02 read 10-80 cm

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from network.can.codec import signal_range
+from nodes.contract.can_frames import signal_range
 from network.errors import UserError
 
 _AXES = (("x", "x", "m"), ("y", "y", "m"), ("theta", "theta", "rad"))

@@ -1,6 +1,7 @@
+"""``python -m nodes.psoc``: the run's node ``psoc`` (``python -m network.node_process --role psoc``)."""
+
 import sys
 
 from network.node_process import main
-from nodes.psoc.node import PsocNode
 
-sys.exit(main("psoc", "PSoC 5LP: firmware on the emulated FreeRTOS kernel", PsocNode))
+sys.exit(main("psoc"))

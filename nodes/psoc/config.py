@@ -3,7 +3,7 @@
 What a PSoC Creator project fixes in its headers (task table, gains, periods,
 the geometry the firmware assumes, peripheral settings) is data here, described
 key by key in ``SCHEMA`` as the plant's parameters are in ``plant/params.py``:
-every key comes from the scenario (``network/scenarios/base/psoc.toml``); a
+every key comes from the scenario (``axebot/scenarios/base/psoc.toml``); a
 missing key, or a misspelt one (listed with the known keys), is a ConfigError
 naming it.
 """
@@ -18,7 +18,7 @@ from network.scenario import check_keys, require_number, section, value_of
 from nodes.psoc.control.safety import RANGE_KEYS, SafetyLimits
 from nodes.rtos import KernelConfig
 
-BASE_FILE = "network/scenarios/base/psoc.toml"
+BASE_FILE = "axebot/scenarios/base/psoc.toml"
 MAX_SETTING = 1e9      # no PSoC setting is larger (µs: 17 min); keeps every ns figure a 64-bit integer
 
 
@@ -37,7 +37,7 @@ RANGE = "range"            # [lowest, highest]
 API_COSTS = "api_costs"    # {call name: ns}, checked by the kernel
 
 # Every key of [psoc]: read from the scenario, none has a default here (the values, with
-# their sources, are in network/scenarios/base/psoc.toml).
+# their sources, are in axebot/scenarios/base/psoc.toml).
 KERNEL = {"tick_hz": INT, "time_slicing": FLAG, "context_switch_ns": INT, "tick_isr_ns": INT,
           "isr_entry_ns": INT, "isr_exit_ns": INT, "sram_bytes": INT, "kernel_heap_overhead_bytes": INT,
           "idle_stack_bytes": INT, "max_priorities": Number(1, 32, integer=True),

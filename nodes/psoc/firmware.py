@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from network.can.codec import value_names
+from nodes.contract.can_frames import value_names
 from nodes.psoc.config import PsocConfig
 from nodes.psoc.control.odometry import Odometry
 from nodes.psoc.control.wheel_controller import WheelPI
@@ -141,6 +141,4 @@ class Firmware:
                 "bearing_deg": st.bearing_deg, "compass_reads": st.compass_reads,
                 "compass_nacks": st.compass_nacks, "accel_g": st.accel_g, "accel_reads": st.accel_reads,
                 "uart_lines": st.uart_lines, "can_rx_errors": self.can.rx_errors,
-                "tasks": {name: {"releases": j.releases, "max_response_us": j.max_response_ns / 1000,
-                                 "deadline_misses": j.deadline_misses, "lost_releases": j.lost_releases}
-                          for name, j in st.jobs.items()}}
+                "tasks": {name: j.status() for name, j in st.jobs.items()}}

@@ -18,12 +18,13 @@ from typing import Any
 from network import fleet
 from network.can.node_bus import WindowCanBus
 from network.participant import Participant, run_file
-from network.window import CAN, SIGNAL, Envelope, Step
+from network.window import CAN, READING, SIGNAL, Envelope, Step
+from nodes.contract import can_frames
 from nodes.psoc import TRACE_FILE
 from nodes.psoc.config import load_psoc_config
 from nodes.psoc.devices.gp2d02_interface import Gp2d02Interface
 from nodes.psoc.drivers.accelerometer import AccelerometerDriver
-from nodes.psoc.drivers.can_link import CanLink
+from nodes.psoc.drivers.can_link import MBED as CAN_SENDER, CanLink
 from nodes.psoc.drivers.cmps03 import Cmps03Driver
 from nodes.psoc.drivers.encoders import EncoderDriver
 from nodes.psoc.drivers.gp2d02 import Gp2d02Driver
@@ -55,7 +56,16 @@ def paced_run(run_dir: Path | None) -> bool:
 
 
 class PsocNode(Participant):
+    """Node type ``axebot-psoc``: the PSoC 5LP, the paper's firmware on the RTOS kernel."""
+
     role = "psoc"
+    reads_passive = True
+    scenario_sections = ("psoc",)
+
+    @classmethod
+    def outputs_when_lost(cls, t_ns: int) -> list[Envelope]:
+        """A dead board drives nothing: the three H-bridges' inputs float, so the motors coast."""
+        return [Envelope(t_ns, SIGNAL, ["bridge", [wheel, 0.0, 1, False]]) for wheel in range(3)]
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         self.cfg = cfg = load_psoc_config(scenario)
@@ -66,7 +76,8 @@ class PsocNode(Participant):
         self.wires = Wires(clock)
         self.inputs = inputs = PlantInputs(clock=clock)
         self.bus = WindowCanBus("can0", clock=clock, on_send=k.stop_after_instant)
-        self.can_controller = CanController(self.bus, per.can_rx_fifo, clock)
+        self.can_controller = CanController(self.bus, per.can_rx_fifo, clock,
+                                            accept=can_frames.acceptance(scenario, CAN_SENDER, "psoc"))
         pwms = [PwmBlock(i, self.wires, k.trace_pin, per.pwm_period_counts) for i in range(3)]
         decoders = [QuadDec(i, inputs, per.quaddec_bits) for i in range(3)]
         self.gp2d02 = Gp2d02Interface(clock, lambda: inputs.gp2d02_bytes,
@@ -102,7 +113,7 @@ class PsocNode(Participant):
         for env in inbox:
             if env.kind == CAN:
                 k.schedule_hardware(env.t_ns, self._frame_arrives(env))
-            elif env.kind == SIGNAL and env.payload[0] == "sensors" and env.t_ns == k.now_ns:
+            elif env.kind == SIGNAL and env.payload[0] == READING and env.t_ns == k.now_ns:
                 self.inputs.update(env.t_ns, env.payload[1])   # the sample a waiting read asked for
                 k.input_sampled(env.t_ns)
             else:
@@ -124,7 +135,7 @@ class PsocNode(Participant):
 
     def status(self) -> dict[str, Any]:
         return {"t_virtual_s": self.kernel.now_ns / 1e9, **self.firmware.status(),
-                "can_rx_overruns": self.can_controller.rx_overruns,
+                "can_rx_overruns": self.can_controller.rx_overruns, "can_rx_filtered": self.can_controller.rx_filtered,
                 "gp2d02_violations": dict(self.gp2d02.violations), "uart_pty": self.uart_port.pty_path,
                 "ignored_messages": self.ignored_messages,
                 "input_reads": self.inputs.reads, "sample_age_max_ns": self.inputs.max_age_ns,

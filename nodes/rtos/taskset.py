@@ -1,6 +1,6 @@
 """A task set as data (TOML) → kernel objects, trace header and RTA model.
 
-File layout (``axebot schedule TASKSET.toml``; ``network/scenarios/table2.toml`` is the example)::
+File layout (``axebot schedule TASKSET.toml``; ``axebot/scenarios/table2.toml`` is the example)::
 
     [kernel]                 # any KernelConfig field; these four are the usual ones
     tick_hz = 1000           # configTICK_RATE_HZ

@@ -1,6 +1,6 @@
 """Sharp GP2D02 infrared rangers: distance → 8-bit byte (reference §3).
 
-The curve (``Gp2d02`` parameters, network/scenarios/base/plant.toml):
+The curve (``Gp2d02`` parameters, axebot/scenarios/base/plant.toml):
 
 * fold_distance ≤ L ≤ max_range (10–80 cm specified): D = a + b/(L_cm + c), the fit
   48.7 + 2582/(L_cm + 4.6) to the HC08 table (rms 2.0, max 4.2 counts).

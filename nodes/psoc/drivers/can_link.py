@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-from network.can import codec
+from nodes.contract import can_frames as codec
 from nodes.psoc.peripherals.can_controller import CanController
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import math
 
-from network.can.codec import value_names
+from nodes.contract.can_frames import value_names
 from nodes.psoc.control.kinematic_controller import KinematicPI
 from nodes.psoc.control.kinematics import wheel_setpoints
 from nodes.psoc.tasks.shared import Trajectory

@@ -1,9 +1,10 @@
 """What the firmware's tasks share, and what each measures about itself.
 
 In the C firmware these are globals with one writer each; readers take a copy.
-``JobClock`` is the firmware's own view of its timing (release stamped by the
-ISR or at the wake-up, completion at the end of the loop body), which it reports
-over CAN in TaskStats; the emulator's trace analysis is the independent check.
+``JobClock`` (``nodes/rtos/jobs.py``) is the firmware's own view of its timing
+(release stamped by the ISR or at the wake-up, completion at the end of the loop
+body), which it reports over CAN in TaskStats; the emulator's trace analysis is the
+independent check.
 """
 
 from __future__ import annotations
@@ -11,34 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from nodes.rtos import DelayUntilRef, delay_until
+from nodes.rtos.jobs import JobClock
 
 Vec3 = tuple[float, float, float]
-
-
-@dataclass
-class JobClock:
-    deadline_ns: int
-    releases: int = 0
-    lost_releases: int = 0
-    deadline_misses: int = 0
-    max_response_ns: int = 0
-    _release_ns: int | None = None
-
-    def released(self, t_ns: int) -> None:
-        self.releases += 1
-        self._release_ns = t_ns
-
-    def lost(self) -> None:
-        self.lost_releases += 1
-
-    def completed(self, t_ns: int) -> None:
-        if self._release_ns is None:
-            return
-        response = t_ns - self._release_ns
-        self.max_response_ns = max(self.max_response_ns, response)
-        if response > self.deadline_ns:
-            self.deadline_misses += 1
-        self._release_ns = None
 
 
 @dataclass

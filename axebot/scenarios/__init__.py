@@ -1,0 +1,1 @@
+"""The built-in scenarios (TOML), registered under the ``axebot.scenarios`` entry point group."""
