@@ -58,6 +58,7 @@ SUSPEND_BITS = 8             # error-passive transmitter, ISO 11898-1 §10.4.6.4
 RECOVERY_RUN_BITS = 11       # bus-off recovery counts runs of 11 recessive bits
 BITRATES = (1_000_000, 800_000, 500_000, 250_000, 125_000, 100_000, 50_000, 20_000, 10_000)
 NEVER = 1 << 62              # later than any frame bit
+OUTCOMES_KEPT = 64           # outcomes of disturbed frames kept for their repeats
 
 # what a station is doing, bit by bit, in a disturbed frame
 FRAME, EOF_LAST, INTERMISSION, FLAG, OVERLOAD, DELIMITER, DONE = range(7)
@@ -202,10 +203,44 @@ def _replay(stations: list[_Station], flip: int | None, ack_dropped: bool) -> in
     raise AssertionError("a disturbed CAN frame did not end")   # every path ends well inside the limit
 
 
+class _Outcome:
+    """What a disturbed frame does, from its bit-level replay, in bits from its SOF.
+
+    Stations are numbered senders first, then receivers.  ``flagged`` lists, in the
+    order of detection, (station, detected bit, passive-ACK exception, REC rule-2 bit)."""
+
+    __slots__ = ("primary", "bus_free_bits", "recessive_bits", "flagged", "valid", "sent", "kind", "end_bits")
+
+    @classmethod
+    def of_replay(cls, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                  flip: int | None, local: dict[str, int], ack_dropped: bool) -> "_Outcome":
+        txs = [_Station(c, item) for item, c in senders]
+        rxs = [_Station(c, None, local.get(c.name)) for c in receivers]
+        stations = txs + rxs
+        last_dominant = _replay(stations, flip, ack_dropped)
+        o = cls()
+        o.primary = max(range(len(txs)), key=lambda k: NEVER if txs[k].detected is None else txs[k].detected)
+        # a passive receiver's flag changes nothing on the bus: the others do not wait for it
+        timed = [s for s in stations if s.item is not None or s.detected is None or s.active]
+        o.bus_free_bits = max(s.end for s in timed) + IFS_BITS
+        o.recessive_bits = last_dominant + 1
+        flagged = sorted((k for k, s in enumerate(stations) if s.detected is not None),
+                         key=lambda k: stations[k].detected)
+        o.flagged = [(k, stations[k].detected, stations[k].kind == "ack" and not stations[k].dominant_in_flag,
+                      stations[k].rule2_bit) for k in flagged]
+        o.valid = [len(txs) + k for k, s in enumerate(rxs) if s.valid_bit is not None]
+        o.sent = [k for k, s in enumerate(txs) if s.detected is None]
+        o.kind = stations[flagged[0]].kind if flagged else ""
+        visible = [stations[k].end for k in flagged if stations[k] in timed]
+        o.end_bits = max(visible or [stations[k].end for k in flagged]) if flagged else 0
+        return o
+
+
 class CanMedium:
     """One classical CAN bus.  See the module docstring for the model."""
 
-    def __init__(self, bitrate: int = 1_000_000, seed: int = 1, faults: dict[str, Any] | None = None) -> None:
+    def __init__(self, bitrate: int = 1_000_000, seed: int = 1, faults: dict[str, Any] | None = None,
+                 fast_repeats: bool = True) -> None:
         if bitrate not in BITRATES:
             raise ConfigError(f"can.bitrate = {bitrate!r}: expected one of {', '.join(map(str, BITRATES))} bit/s")
         self.bitrate = bitrate
@@ -233,6 +268,10 @@ class CanMedium:
         self._last_sof_ns = -1
         self._last_outcome_ns = 0        # the instant of the latest effect of a frame
         self.min_frame_ns = MIN_FRAME_BITS * self.bit_ns   # no frame ends sooner after it is submitted
+        # False: every disturbed frame replayed bit by bit and one frame per action, as the
+        # reference the fast path of repeated frames is tested against
+        self.fast_repeats = fast_repeats
+        self._outcomes_seen: dict[tuple, _Outcome] = {}
 
     # ------------------------------------------------------------- public API
     def attach(self, name: str, tx_order: str = "priority", tx_buffers: int = 3, listen_only: bool = False) -> None:
@@ -350,7 +389,7 @@ class CanMedium:
         if recovery is not None and recovery[0] <= horizon and recovery[0] < t_end_ns:
             return lambda: self._recover(*recovery)
         if t_sof is not None and t_sof < t_end_ns:
-            return lambda: self._start_frame(t_sof)
+            return lambda: self._start_frame(t_sof, t_end_ns)
         return None
 
     def _next_sof_ns(self) -> int | None:
@@ -379,7 +418,7 @@ class CanMedium:
                 c.recovery_count += runs
 
     # ----------------------------------------------------------- one frame
-    def _start_frame(self, t_sof: int) -> None:
+    def _start_frame(self, t_sof: int, t_end_ns: int) -> None:
         self._last_sof_ns = t_sof
         self._count_recessive_runs(t_sof)
         offers = [(item, c) for c in self._nodes.values() if (item := c.candidate(t_sof)) is not None]
@@ -400,7 +439,7 @@ class CanMedium:
         if acked and not ack_dropped and flip is None and not local and same:
             self._success(t_sof, item, tx, enc, receivers, senders[1:])
         else:
-            self._disturbed(t_sof, senders, receivers, flip, local or {}, ack_dropped)
+            self._disturbed(t_sof, senders, receivers, flip, local or {}, ack_dropped, t_end_ns)
 
     def _receiver_flips(self, receivers: list[Controller], n_bits: int) -> dict[str, int]:
         """The first bit of this frame that each receiver samples wrong on its own, if any."""
@@ -439,65 +478,87 @@ class CanMedium:
         self._schedule(t_eof, done)
 
     def _disturbed(self, t_sof: int, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
-                   flip: int | None, local: dict[str, int], ack_dropped: bool) -> None:
-        """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit."""
+                   flip: int | None, local: dict[str, int], ack_dropped: bool, t_end_ns: int) -> None:
+        """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit.
+
+        Without a random draw in it (no flip, no dropped ACK) the replay is a function of
+        the frames and of what each node's state makes it send, so its outcome is kept and
+        used again: a lone transmitter's retries replay one attempt, not every one."""
+        stations = [c for _, c in senders] + receivers
+        key = None
+        if self.fast_repeats and flip is None and not local and not ack_dropped:
+            key = (tuple(encode(item.msg) for item, _ in senders),
+                   tuple((c.sends_active_flags, c.can_ack, c.listen_only) for c in stations), len(senders))
+        outcome = self._outcomes_seen.get(key) if key is not None else None
+        if outcome is None:
+            outcome = _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
+            if key is not None:
+                if len(self._outcomes_seen) >= OUTCOMES_KEPT:
+                    self._outcomes_seen.clear()
+                self._outcomes_seen[key] = outcome
+        self._apply(t_sof, senders, stations, outcome, t_end_ns)
+
+    def _apply(self, t_sof: int, senders: list[tuple[Pending, Controller]], stations: list[Controller],
+               o: "_Outcome", t_end_ns: int) -> None:
+        """The effects of a disturbed frame, in the order of their instants (ties in the order
+        listed); those before ``t_end_ns`` at once, the others queued for the next advance."""
         bit = self.bit_ns
-        txs = [_Station(c, item) for item, c in senders]
-        rxs = [_Station(c, None, local.get(c.name)) for c in receivers]
-        last_dominant = _replay(txs + rxs, flip, ack_dropped)
-        primary = max(txs, key=lambda s: NEVER if s.detected is None else s.detected)
-        item, tx, enc = primary.item, primary.ctrl, primary.enc
+        item, tx = senders[o.primary]
+        enc = encode(item.msg)
         t_eof = t_sof + enc.length_bits * bit
-        # a passive receiver's flag changes nothing on the bus: the others do not wait for it
-        timed = [s for s in txs + rxs if s.item is not None or s.detected is None or s.active]
-        bus_free = t_sof + (max(s.end for s in timed) + IFS_BITS) * bit
-        self._claim_bus(t_sof, bus_free, t_sof + (last_dominant + 1) * bit)
-        flagged = sorted((s for s in txs + rxs if s.detected is not None), key=lambda s: s.detected)
-        for s in flagged:
-            t_flag = t_sof + (s.detected + 1) * bit
-            self._schedule(t_flag, self._flag_counter(t_flag, s))
-            if s.rule2_bit is not None:
-                t2 = t_sof + (s.rule2_bit + 1) * bit
-                self._schedule(t2, lambda s=s, t2=t2: self._counted(t2, s.ctrl, s.ctrl.rx_error_after_flag))
-        valid = [s for s in rxs if s.valid_bit is not None]
-        sent = [s for s in txs if s.detected is None]
+        bus_free = t_sof + o.bus_free_bits * bit
+        self._claim_bus(t_sof, bus_free, t_sof + o.recessive_bits * bit)
+        n_tx = len(senders)
+        effects: list[tuple[int, Callable[[], None]]] = []
+        for s, detected, exception, rule2_bit in o.flagged:
+            c = stations[s]
+            t_flag = t_sof + (detected + 1) * bit
+            if s >= n_tx:
+                effects.append((t_flag, lambda c=c, t=t_flag: self._counted(t, c, c.rx_error)))
+            else:
+                effects.append((t_flag, lambda c=c, t=t_flag, e=exception:
+                                self._counted(t, c, lambda: c.tx_error(passive_ack_exception=e))))
+            if rule2_bit is not None:
+                t2 = t_sof + (rule2_bit + 1) * bit
+                effects.append((t2, lambda c=c, t2=t2: self._counted(t2, c, c.rx_error_after_flag)))
+        valid = [stations[s] for s in o.valid]
+        sent = [senders[s] for s in o.sent]
 
         def done() -> None:
             if valid:
-                self._deliver(t_sof, item, tx, enc, [s.ctrl for s in valid])
-            for s in sent:
-                s.ctrl.remove(s.item)
-                self._counted(t_eof, s.ctrl, s.ctrl.tx_success)
-                self._out.append(TxConfirmed(t_eof, s.ctrl.name, s.item.msg))
-                self._after_transmission(s.ctrl, s.item, bus_free, t_eof)
-            if primary in sent:
+                self._deliver(t_sof, item, tx, enc, valid)
+            for it, c in sent:
+                c.remove(it)
+                self._counted(t_eof, c, c.tx_success)
+                self._out.append(TxConfirmed(t_eof, c.name, it.msg))
+                self._after_transmission(c, it, bus_free, t_eof)
+            if o.primary in o.sent:
                 self._stats.frame(id_label(item.msg.arbitration_id, item.msg.is_extended_id), t_eof,
                                   enc.length_bits, t_eof - item.t_ready_ns)
         if valid or sent:
-            self._schedule(t_eof, done)
-        if not flagged:
-            return
-        first = flagged[0]
-        flag_ns = t_sof + (first.detected + 1) * bit
-        self._schedule(flag_ns, lambda: self._stats.error(first.kind))
-        visible = [s.end for s in flagged if s in timed]
-        end_ns = t_sof + max(visible or [s.end for s in flagged]) * bit
+            effects.append((t_eof, done))
+        if o.flagged:
+            first, kind, first_bit = stations[o.flagged[0][0]], o.kind, o.flagged[0][1]
+            flag_ns = t_sof + (first_bit + 1) * bit
+            end_ns = t_sof + o.end_bits * bit
+            failed = [c for s, (_, c) in enumerate(senders) if s not in o.sent]
 
-        def finished() -> None:
-            self._out.append(ErrorFrame(end_ns, first.kind, tx.name, item.msg, t_sof, flag_ns, first.detected,
-                                        delivered=bool(valid), detector=first.ctrl.name))
-            for s in txs:
-                if s.detected is not None:
-                    self._after_transmission(s.ctrl, None, bus_free, end_ns)
-        self._schedule(end_ns, finished)
-
-    def _flag_counter(self, t_ns: int, s: "_Station") -> Callable[[], None]:
-        """Rules 1 and 3 (Bosch CAN 2.0 part B §8), counted as the station starts its flag."""
-        c = s.ctrl
-        if s.item is None:
-            return lambda: self._counted(t_ns, c, c.rx_error)
-        exception = s.kind == "ack" and not s.dominant_in_flag
-        return lambda: self._counted(t_ns, c, lambda: c.tx_error(passive_ack_exception=exception))
+            def finished() -> None:
+                self._out.append(ErrorFrame(end_ns, kind, tx.name, item.msg, t_sof, flag_ns, first_bit,
+                                            delivered=bool(valid), detector=first.name))
+                for c in failed:
+                    self._after_transmission(c, None, bus_free, end_ns)
+            effects.append((flag_ns, lambda: self._stats.error(kind)))
+            effects.append((end_ns, finished))
+        effects.sort(key=lambda e: e[0])          # stable: as the heap would release them
+        for k, (t, fn) in enumerate(effects):
+            if t >= t_end_ns:
+                for t_later, fn_later in effects[k:]:
+                    self._schedule(t_later, fn_later)
+                return
+            if t > self._last_outcome_ns:
+                self._last_outcome_ns = t
+            fn()
 
     # --------------------------------------------------------------- helpers
     def _deliver(self, t_sof: int, item: Pending, tx: Controller, enc: EncodedFrame,
