@@ -39,6 +39,7 @@ import itertools
 import math
 import random
 from collections import deque
+from functools import partial
 from typing import Any, Callable
 
 import can
@@ -59,6 +60,7 @@ RECOVERY_RUN_BITS = 11       # bus-off recovery counts runs of 11 recessive bits
 BITRATES = (1_000_000, 800_000, 500_000, 250_000, 125_000, 100_000, 50_000, 20_000, 10_000)
 NEVER = 1 << 62              # later than any frame bit
 OUTCOMES_KEPT = 64           # outcomes of disturbed frames kept for their repeats
+PROMISE_NS = 10_000_000      # how far ahead a bus that can deliver nothing says so
 
 # what a station is doing, bit by bit, in a disturbed frame
 FRAME, EOF_LAST, INTERMISSION, FLAG, OVERLOAD, DELIMITER, DONE = range(7)
@@ -203,13 +205,26 @@ def _replay(stations: list[_Station], flip: int | None, ack_dropped: bool) -> in
     raise AssertionError("a disturbed CAN frame did not end")   # every path ends well inside the limit
 
 
+def _counters(c: Controller) -> tuple[int, ...]:
+    """What fixes a node's next attempts (error counters, bus-off), then what only counts."""
+    return c.tec, c.rec, c.bus_off, c.tx_count, c.rx_count, c.tx_errors
+
+
+# the effects of a disturbed frame, each at its own bit (see _Outcome)
+ON_TX_FLAG, ON_RX_FLAG, ON_RULE2, ON_EOF, ON_ERROR, ON_END = range(6)
+
+
 class _Outcome:
     """What a disturbed frame does, from its bit-level replay, in bits from its SOF.
 
-    Stations are numbered senders first, then receivers.  ``flagged`` lists, in the
-    order of detection, (station, detected bit, passive-ACK exception, REC rule-2 bit)."""
+    Stations are numbered senders first, then receivers.  ``effects`` are
+    ``(bit, what, station, passive-ACK exception)`` in the order they happen (ties in the
+    order a controller would take them), ending after the bit: a station's error flag
+    (counters, rules 1 and 3), REC rule 2, the frame's end (deliveries, confirmations),
+    the error counted in the statistics, the end of the error frame."""
 
-    __slots__ = ("primary", "bus_free_bits", "recessive_bits", "flagged", "valid", "sent", "kind", "end_bits")
+    __slots__ = ("primary", "eof_bits", "bus_free_bits", "recessive_bits", "effects", "valid", "sent", "kind",
+                 "detector", "detected", "end_bits")
 
     @classmethod
     def of_replay(cls, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
@@ -220,19 +235,36 @@ class _Outcome:
         last_dominant = _replay(stations, flip, ack_dropped)
         o = cls()
         o.primary = max(range(len(txs)), key=lambda k: NEVER if txs[k].detected is None else txs[k].detected)
+        o.eof_bits = txs[o.primary].enc.length_bits
         # a passive receiver's flag changes nothing on the bus: the others do not wait for it
         timed = [s for s in stations if s.item is not None or s.detected is None or s.active]
         o.bus_free_bits = max(s.end for s in timed) + IFS_BITS
         o.recessive_bits = last_dominant + 1
         flagged = sorted((k for k, s in enumerate(stations) if s.detected is not None),
                          key=lambda k: stations[k].detected)
-        o.flagged = [(k, stations[k].detected, stations[k].kind == "ack" and not stations[k].dominant_in_flag,
-                      stations[k].rule2_bit) for k in flagged]
         o.valid = [len(txs) + k for k, s in enumerate(rxs) if s.valid_bit is not None]
         o.sent = [k for k, s in enumerate(txs) if s.detected is None]
-        o.kind = stations[flagged[0]].kind if flagged else ""
-        visible = [stations[k].end for k in flagged if stations[k] in timed]
-        o.end_bits = max(visible or [stations[k].end for k in flagged]) if flagged else 0
+        effects = []
+        for k in flagged:
+            s = stations[k]
+            if k < len(txs):
+                effects.append((s.detected + 1, ON_TX_FLAG, k, s.kind == "ack" and not s.dominant_in_flag))
+            else:
+                effects.append((s.detected + 1, ON_RX_FLAG, k, False))
+            if s.rule2_bit is not None:
+                effects.append((s.rule2_bit + 1, ON_RULE2, k, False))
+        if o.valid or o.sent:
+            effects.append((o.eof_bits, ON_EOF, o.primary, False))
+        o.kind, o.detector, o.detected, o.end_bits = "", 0, 0, 0
+        if flagged:
+            first = stations[flagged[0]]
+            o.kind, o.detector, o.detected = first.kind, flagged[0], first.detected
+            visible = [stations[k].end for k in flagged if stations[k] in timed]
+            o.end_bits = max(visible or [stations[k].end for k in flagged])
+            effects.append((first.detected + 1, ON_ERROR, flagged[0], False))
+            effects.append((o.end_bits, ON_END, o.primary, False))
+        effects.sort(key=lambda e: e[0])          # stable: the order the medium queued them in
+        o.effects = effects
         return o
 
 
@@ -272,6 +304,8 @@ class CanMedium:
         # reference the fast path of repeated frames is tested against
         self.fast_repeats = fast_repeats
         self._outcomes_seen: dict[tuple, _Outcome] = {}
+        self._wire_delivery_ns: int | None = None   # when the frame on the wire reaches a node not listen-only
+        self._promised_ns = 0            # no such delivery before this, next_delivery_bound_ns said
 
     # ------------------------------------------------------------- public API
     def attach(self, name: str, tx_order: str = "priority", tx_buffers: int = 3, listen_only: bool = False) -> None:
@@ -322,13 +356,41 @@ class CanMedium:
         return self._bus_free_ns
 
     def next_delivery_bound_ns(self) -> int | None:
-        """A lower bound on the instant of the next frame delivery from what was submitted
-        (the frame on the wire, or the next arbitration + the shortest frame), or None."""
+        """A lower bound on the instant of the next frame delivery to a node that is not
+        listen-only, from what was submitted (the frame on the wire, or the next arbitration
+        + the shortest frame), or None.
+
+        A bus that can deliver nothing to such a node (:meth:`_delivers_nothing`: a lone
+        transmitter retrying for ever) promises so up to the next scheduled fault, and
+        ``PROMISE_NS`` past ``now_ns`` at most: the conductor need not stop at each retry."""
         t_sof = self._next_sof_ns()
         bound = None if t_sof is None else t_sof + self.min_frame_ns
         if self._outcomes and (bound is None or self._outcomes[0][0] < bound):
             bound = self._outcomes[0][0]
+        if bound is not None and self.fast_repeats and self._delivers_nothing():
+            promise = self.now_ns + PROMISE_NS
+            if self._timeline:
+                promise = min(promise, self._timeline[0][0] + self.min_frame_ns)
+            if self._wire_delivery_ns is not None and self._wire_delivery_ns >= self.now_ns:
+                promise = min(promise, self._wire_delivery_ns)
+            bound = max(bound, promise)
+            self._promised_ns = max(self._promised_ns, bound)
         return bound
+
+    def _delivers_nothing(self) -> bool:
+        """No frame can reach a node that is not listen-only until a fault changes the bus:
+        at most one such node is on the bus, and then no listen-only node has a frame for
+        it, and no bus-off node is counting its way back."""
+        talkers, taps_sending = 0, False
+        for c in self._nodes.values():
+            if c.bus_off and c.plugged:
+                return False
+            if c.on_bus:
+                if not c.listen_only:
+                    talkers += 1
+                elif c.queue:
+                    taps_sending = True
+        return talkers == 0 or (talkers == 1 and not taps_sending)
 
     def _quiet_until(self, t_end_ns: int) -> bool:
         return (not self._outcomes or self._outcomes[0][0] >= t_end_ns) \
@@ -341,17 +403,24 @@ class CanMedium:
         return t_ns > self._last_sof_ns and self._bus_free_ns >= self.now_ns
 
     def inject(self, kind: str, **params: Any) -> tuple[int, dict[str, Any]]:
-        """Apply a fault at ``now_ns`` (at the next frame boundary if a frame is on the wire);
-        returns that instant and the checked parameters (what a replay gives again).
+        """Apply a fault at ``now_ns`` (at the next frame boundary if a frame is on the wire;
+        a ``plug`` or ``babbling`` no sooner than the bus's promise, see
+        :meth:`next_delivery_bound_ns`); returns that instant and the checked parameters
+        (what a replay gives again).
 
         The :class:`FaultApplied` event comes with the next :meth:`advance`.
         """
         params = fault_rules.validate_inject(kind, params)
         if kind != "babbling" and "node" in params:
             self._controller(params["node"])
-        at = sum(1 for t, _, _ in self._timeline if t <= self.now_ns)
-        self._timeline.insert(at, (self.now_ns, kind, params))
-        return self.now_ns, params
+        t_ns = self.now_ns
+        if kind in ("plug", "babbling"):
+            # they may let a frame reach a node sooner than the bus promised the conductor
+            # it could not (next_delivery_bound_ns): they wait until that promise is kept
+            t_ns = max(t_ns, self._promised_ns - self.min_frame_ns)
+        at = sum(1 for t, _, _ in self._timeline if t <= t_ns)
+        self._timeline.insert(at, (t_ns, kind, params))
+        return t_ns, params
 
     def stats(self) -> dict:
         out = {"bitrate": self.bitrate, "now_ns": self.now_ns,
@@ -465,6 +534,7 @@ class CanMedium:
         t_eof = t_sof + enc.length_bits * self.bit_ns
         bus_free = t_eof + IFS_BITS * self.bit_ns
         self._claim_bus(t_sof, bus_free, t_sof + (enc.stuffed_len + 2) * self.bit_ns)
+        self._wire_delivery_ns = t_eof if any(not c.listen_only for c in receivers) else None
 
         def done() -> None:
             msg = self._deliver(t_sof, item, tx, enc, receivers)
@@ -479,86 +549,161 @@ class CanMedium:
 
     def _disturbed(self, t_sof: int, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
                    flip: int | None, local: dict[str, int], ack_dropped: bool, t_end_ns: int) -> None:
-        """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit.
-
-        Without a random draw in it (no flip, no dropped ACK) the replay is a function of
-        the frames and of what each node's state makes it send, so its outcome is kept and
-        used again: a lone transmitter's retries replay one attempt, not every one."""
+        """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit."""
         stations = [c for _, c in senders] + receivers
-        key = None
-        if self.fast_repeats and flip is None and not local and not ack_dropped:
-            key = (tuple(encode(item.msg) for item, _ in senders),
-                   tuple((c.sends_active_flags, c.can_ack, c.listen_only) for c in stations), len(senders))
-        outcome = self._outcomes_seen.get(key) if key is not None else None
+        self._apply(t_sof, senders, stations, self._outcome(senders, receivers, flip, local, ack_dropped), t_end_ns)
+        if self.fast_repeats and len(senders) == 1 and flip is None and not local and not ack_dropped \
+                and not any(c.can_ack for c in receivers):
+            self._repeat(senders, receivers, t_sof, t_end_ns)
+
+    def _outcome(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                 flip: int | None, local: dict[str, int], ack_dropped: bool) -> "_Outcome":
+        """The replay's outcome.  Without a random draw in it (no flip, no dropped ACK) it is
+        a function of the frames and of what each node's state makes it send, so it is kept
+        and used again: a lone transmitter's retries replay one attempt, not every one."""
+        if not self.fast_repeats or flip is not None or local or ack_dropped:
+            return _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
+        key = (tuple(encode(item.msg) for item, _ in senders),
+               tuple((c.sends_active_flags, c.can_ack, c.listen_only) for _, c in senders),
+               tuple((c.sends_active_flags, c.can_ack, c.listen_only) for c in receivers))
+        outcome = self._outcomes_seen.get(key)
         if outcome is None:
-            outcome = _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
-            if key is not None:
-                if len(self._outcomes_seen) >= OUTCOMES_KEPT:
-                    self._outcomes_seen.clear()
-                self._outcomes_seen[key] = outcome
-        self._apply(t_sof, senders, stations, outcome, t_end_ns)
+            if len(self._outcomes_seen) >= OUTCOMES_KEPT:
+                self._outcomes_seen.clear()
+            outcome = self._outcomes_seen[key] = _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
+        return outcome
+
+    def _repeat(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                t_sof: int, t_end_ns: int) -> None:
+        """A transmitter alone with nodes that cannot ACK (listen-only taps) fails the same
+        way on every retry: start its next attempts here, without the round trip through
+        :meth:`advance`'s loop, for as long as nothing could make one differ from the bus's
+        own sequence: a due fault, another node's frame becoming ready, one of its own
+        loaded frames becoming ready (it might win the next arbitration), a bus-off node
+        counting recessive runs, a disturbance drawn at random, the window's end."""
+        item, tx = senders[0]
+        if self._outcomes or self.bit_error_rate > 0.0 \
+                or any(c.name in self._rx_scripted or self._rx_rates.get(c.name) for c in receivers) \
+                or any(c.bus_off and c.plugged for c in self._nodes.values()):
+            return
+        limit = t_end_ns
+        if self._timeline:
+            limit = min(limit, self._timeline[0][0])       # a fault due at a SOF comes before it
+        for c in self._nodes.values():
+            ready = c.earliest_ready_ns() if c is not tx else None
+            if ready is not None:
+                limit = min(limit, ready)
+        for p in tx.queue[: tx.tx_buffers]:
+            if p.t_ready_ns > t_sof:
+                limit = min(limit, p.t_ready_ns)
+        stations = [tx] + receivers
+        while not self._outcomes and tx.on_bus:
+            t_sof = max(self._bus_free_ns, tx.earliest_ready_ns())
+            if t_sof >= limit:
+                return
+            outcome = self._outcome(senders, receivers, None, {}, False)
+            if outcome.sent:                                # it succeeded after all: the full path
+                return
+            before = [_counters(c) for c in stations]
+            self._last_sof_ns = t_sof
+            self._apply(t_sof, senders, stations, outcome, t_end_ns)
+            after = [_counters(c) for c in stations]
+            if not self._outcomes and all(a[:3] == b[:3] for a, b in zip(after, before)):
+                deltas = [tuple(x - y for x, y in zip(a[3:], b[3:])) for a, b in zip(after, before)]
+                self._repeat_steady(tx, item.msg, stations, outcome, t_sof, deltas, limit, t_end_ns)
+
+    def _repeat_steady(self, tx: Controller, msg: can.Message, stations: list[Controller], o: _Outcome,
+                       t_sof: int, deltas: list[tuple[int, ...]], limit: int, t_end_ns: int) -> None:
+        """The attempt at ``t_sof`` left every error counter and state as it found them (an
+        error-passive lone transmitter: TEC stays at 128), so each next one is the same
+        attempt, ``period`` later: its counts in closed form, its events one by one.
+        Attempts start before ``limit`` and end before ``t_end_ns``, as in :meth:`_repeat`."""
+        bit = self.bit_ns
+        period = max(self._bus_free_ns, tx.earliest_ready_ns()) - t_sof
+        last = o.effects[-1][0] * bit
+        n = min((limit - 1 - t_sof) // period, (t_end_ns - 1 - last - t_sof) // period)
+        if n <= 0:
+            return
+        busy, eof, end, flag = o.bus_free_bits * bit, o.eof_bits * bit, o.end_bits * bit, (o.detected + 1) * bit
+        receivers = tuple(stations[k].name for k in o.valid)
+        detector = stations[o.detector].name
+        delivered = bool(o.valid)
+        # its events, in the order of its effects (one that changes no counter sends no StateChanged)
+        events = [what for _, what, _, _ in o.effects if what == ON_END or (what == ON_EOF and delivered)]
+        out, stats = self._out, self._stats
+        for k in range(1, n + 1):
+            t = t_sof + k * period
+            stats.busy(t, t + busy)
+            for what in events:
+                if what == ON_EOF:
+                    out.append(FrameDelivered(t + eof, t, self._delivered_copy(msg, t + eof), tx.name, receivers,
+                                              o.eof_bits))
+                else:
+                    out.append(ErrorFrame(t + end, o.kind, tx.name, msg, t, t + flag, o.detected,
+                                          delivered=delivered, detector=detector))
+        for c, d in zip(stations, deltas):
+            c.tx_count, c.rx_count, c.tx_errors = c.tx_count + n * d[0], c.rx_count + n * d[1], c.tx_errors + n * d[2]
+        stats.error(o.kind, n)
+        t = t_sof + n * period
+        self._bus_free_ns, self._recessive_since_ns = t + busy, t + o.recessive_bits * bit
+        self._last_sof_ns = t
+        self._last_outcome_ns = max(self._last_outcome_ns, t + last)
+        self._after_transmission(tx, None, t + busy, t + end)
 
     def _apply(self, t_sof: int, senders: list[tuple[Pending, Controller]], stations: list[Controller],
-               o: "_Outcome", t_end_ns: int) -> None:
-        """The effects of a disturbed frame, in the order of their instants (ties in the order
-        listed); those before ``t_end_ns`` at once, the others queued for the next advance."""
+               o: _Outcome, t_end_ns: int) -> None:
+        """Start a disturbed frame: its effects before ``t_end_ns`` at once, in their order,
+        the others queued for the next advance (nothing else can come between them)."""
         bit = self.bit_ns
-        item, tx = senders[o.primary]
-        enc = encode(item.msg)
-        t_eof = t_sof + enc.length_bits * bit
-        bus_free = t_sof + o.bus_free_bits * bit
-        self._claim_bus(t_sof, bus_free, t_sof + o.recessive_bits * bit)
-        n_tx = len(senders)
-        effects: list[tuple[int, Callable[[], None]]] = []
-        for s, detected, exception, rule2_bit in o.flagged:
-            c = stations[s]
-            t_flag = t_sof + (detected + 1) * bit
-            if s >= n_tx:
-                effects.append((t_flag, lambda c=c, t=t_flag: self._counted(t, c, c.rx_error)))
-            else:
-                effects.append((t_flag, lambda c=c, t=t_flag, e=exception:
-                                self._counted(t, c, lambda: c.tx_error(passive_ack_exception=e))))
-            if rule2_bit is not None:
-                t2 = t_sof + (rule2_bit + 1) * bit
-                effects.append((t2, lambda c=c, t2=t2: self._counted(t2, c, c.rx_error_after_flag)))
-        valid = [stations[s] for s in o.valid]
-        sent = [senders[s] for s in o.sent]
-
-        def done() -> None:
-            if valid:
-                self._deliver(t_sof, item, tx, enc, valid)
-            for it, c in sent:
-                c.remove(it)
-                self._counted(t_eof, c, c.tx_success)
-                self._out.append(TxConfirmed(t_eof, c.name, it.msg))
-                self._after_transmission(c, it, bus_free, t_eof)
-            if o.primary in o.sent:
-                self._stats.frame(id_label(item.msg.arbitration_id, item.msg.is_extended_id), t_eof,
-                                  enc.length_bits, t_eof - item.t_ready_ns)
-        if valid or sent:
-            effects.append((t_eof, done))
-        if o.flagged:
-            first, kind, first_bit = stations[o.flagged[0][0]], o.kind, o.flagged[0][1]
-            flag_ns = t_sof + (first_bit + 1) * bit
-            end_ns = t_sof + o.end_bits * bit
-            failed = [c for s, (_, c) in enumerate(senders) if s not in o.sent]
-
-            def finished() -> None:
-                self._out.append(ErrorFrame(end_ns, kind, tx.name, item.msg, t_sof, flag_ns, first_bit,
-                                            delivered=bool(valid), detector=first.name))
-                for c in failed:
-                    self._after_transmission(c, None, bus_free, end_ns)
-            effects.append((flag_ns, lambda: self._stats.error(kind)))
-            effects.append((end_ns, finished))
-        effects.sort(key=lambda e: e[0])          # stable: as the heap would release them
-        for k, (t, fn) in enumerate(effects):
-            if t >= t_end_ns:
-                for t_later, fn_later in effects[k:]:
-                    self._schedule(t_later, fn_later)
+        self._claim_bus(t_sof, t_sof + o.bus_free_bits * bit, t_sof + o.recessive_bits * bit)
+        self._wire_delivery_ns = t_sof + o.eof_bits * bit \
+            if any(not stations[k].listen_only for k in o.valid) else None
+        effects = o.effects
+        for k, effect in enumerate(effects):
+            t_ns = t_sof + effect[0] * bit
+            if t_ns >= t_end_ns:
+                for later in effects[k:]:
+                    self._schedule(t_sof + later[0] * bit, partial(self._effect, t_sof, senders, stations, o, later))
                 return
-            if t > self._last_outcome_ns:
-                self._last_outcome_ns = t
-            fn()
+            if t_ns > self._last_outcome_ns:
+                self._last_outcome_ns = t_ns
+            self._effect(t_sof, senders, stations, o, effect)
+
+    def _effect(self, t_sof: int, senders: list[tuple[Pending, Controller]], stations: list[Controller],
+                o: _Outcome, effect: tuple[int, int, int, bool]) -> None:
+        bit = self.bit_ns
+        t_ns = t_sof + effect[0] * bit
+        what, c = effect[1], stations[effect[2]]
+        if what == ON_TX_FLAG:                    # rule 3, counted as the station starts its flag
+            self._counted(t_ns, c, partial(c.tx_error, passive_ack_exception=effect[3]))
+        elif what == ON_RX_FLAG:                  # rule 1
+            self._counted(t_ns, c, c.rx_error)
+        elif what == ON_RULE2:
+            self._counted(t_ns, c, c.rx_error_after_flag)
+        elif what == ON_ERROR:
+            self._stats.error(o.kind)
+        else:
+            item, tx = senders[o.primary]
+            bus_free = t_sof + o.bus_free_bits * bit
+            if what == ON_EOF:
+                enc = encode(item.msg)
+                if o.valid:
+                    self._deliver(t_sof, item, tx, enc, [stations[k] for k in o.valid])
+                for k in o.sent:
+                    it, c = senders[k]
+                    c.remove(it)
+                    self._counted(t_ns, c, c.tx_success)
+                    self._out.append(TxConfirmed(t_ns, c.name, it.msg))
+                    self._after_transmission(c, it, bus_free, t_ns)
+                if o.primary in o.sent:
+                    self._stats.frame(id_label(item.msg.arbitration_id, item.msg.is_extended_id), t_ns,
+                                      enc.length_bits, t_ns - item.t_ready_ns)
+            else:                                 # ON_END: the error frame is over
+                self._out.append(ErrorFrame(t_ns, o.kind, tx.name, item.msg, t_sof, t_sof + (o.detected + 1) * bit,
+                                            o.detected, delivered=bool(o.valid), detector=stations[o.detector].name))
+                for k, (_, c) in enumerate(senders):
+                    if k not in o.sent:
+                        self._after_transmission(c, None, bus_free, t_ns)
 
     # --------------------------------------------------------------- helpers
     def _deliver(self, t_sof: int, item: Pending, tx: Controller, enc: EncodedFrame,

@@ -62,9 +62,9 @@ class BusStats:
         self.frames += 1
         self.per_id.setdefault(label, IdStats()).add(t_ns, bits, response_ns)
 
-    def error(self, kind: str) -> None:
-        self.errors += 1
-        self.errors_by_kind[kind] = self.errors_by_kind.get(kind, 0) + 1
+    def error(self, kind: str, n: int = 1) -> None:
+        self.errors += n
+        self.errors_by_kind[kind] = self.errors_by_kind.get(kind, 0) + n
 
     def load(self, now_ns: int) -> dict:
         """Fraction of time the bus was busy: over the last virtual second and since 0."""
