@@ -174,3 +174,35 @@ def test_a_virtual_second_of_lone_retries_costs_little():
         med.advance(k * MS)
     assert med.stats()["errors"] > 7000
     assert time.process_time() - t0 < 1.0                # ~0.1 s here; ~2.5 s before, every attempt replayed
+
+
+def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
+    """can.log's lines after the first come from a line kept per frame: byte for byte what
+    python-can's candump writer gives, stamps held to the first one's as it holds them."""
+    from network.can.recorder import BusRecorder, bus_timestamp
+    frames = [can.Message(arbitration_id=0x123, data=b"\x01\x02"), can.Message(arbitration_id=0x1ABCDEF0, data=b"",
+                                                                                is_extended_id=True),
+              can.Message(arbitration_id=0x7FF, is_remote_frame=True, dlc=3),
+              can.Message(arbitration_id=0x010, data=bytes(range(8)), channel="vcan1"),
+              can.Message(arbitration_id=0x123, data=b"\x01\x03")]
+    stamps = [0.5, 0.000_001_5, 0.75, 1.0, 2.123_456_5, 1.0, 3.0]
+    with BusRecorder(tmp_path / "kept.log", epoch_s=1_700_000_000) as rec:
+        for k, t in enumerate(stamps * 3):
+            m = frames[k % len(frames)]
+            rec.record(can.Message(timestamp=t + k, arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id,
+                                   is_remote_frame=m.is_remote_frame, dlc=m.dlc, data=m.data, channel=m.channel))
+    with (tmp_path / "plain.log").open("w", newline="") as f:
+        writer = can.CanutilsLogWriter(f, channel="can0")
+        for k, t in enumerate(stamps * 3):
+            m = frames[k % len(frames)]
+            writer.on_message_received(can.Message(
+                timestamp=bus_timestamp(t + k, 1_700_000_000),
+                arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id, is_remote_frame=m.is_remote_frame,
+                dlc=m.dlc, data=m.data, channel=m.channel or "can0", is_rx=True))
+    assert (tmp_path / "kept.log").read_bytes() == (tmp_path / "plain.log").read_bytes()
+    # a stamp before the first is held to it by the writer, and so by the kept lines
+    with BusRecorder(tmp_path / "early.log") as rec:
+        for t in (2.0, 1.0, 3.0):
+            rec.record(can.Message(timestamp=t, arbitration_id=0x123, data=b"\x01"))
+    assert [line.split()[0] for line in (tmp_path / "early.log").read_text().splitlines()] == \
+        ["(2.000000)", "(2.000000)", "(3.000000)"]

@@ -75,3 +75,12 @@ class FaultApplied:
 
 
 CanEvent = FrameDelivered | TxConfirmed | ErrorFrame | StateChanged | FaultApplied
+
+
+def restamped(event, **fields):
+    """``dataclasses.replace(event, **fields)`` without ``__init__``: a frozen dataclass sets
+    each field through ``object.__setattr__``, which costs more than the rest of a repeated
+    frame (a lone transmitter's retries differ only in their instants, thousands a second)."""
+    copy = object.__new__(type(event))
+    copy.__dict__.update(event.__dict__, **fields)
+    return copy

@@ -46,7 +46,7 @@ import can
 
 from network.can import faults as fault_rules
 from network.can.controller import ERROR_PASSIVE, RECOVERY_OCCURRENCES, Controller, Pending
-from network.can.events import ErrorFrame, FaultApplied, FrameDelivered, StateChanged, TxConfirmed
+from network.can.events import ErrorFrame, FaultApplied, FrameDelivered, StateChanged, TxConfirmed, restamped
 from network.can.frame import IFS_BITS, MIN_FRAME_BITS, EncodedFrame, FrameReceiver, encode
 from network.can.stats import BusStats, id_label
 from network.errors import ConfigError
@@ -626,21 +626,21 @@ class CanMedium:
             return
         busy, eof, end, flag = o.bus_free_bits * bit, o.eof_bits * bit, o.end_bits * bit, (o.detected + 1) * bit
         receivers = tuple(stations[k].name for k in o.valid)
-        detector = stations[o.detector].name
         delivered = bool(o.valid)
         # its events, in the order of its effects (one that changes no counter sends no StateChanged)
         events = [what for _, what, _, _ in o.effects if what == ON_END or (what == ON_EOF and delivered)]
-        out, stats = self._out, self._stats
+        taken = FrameDelivered(t_sof + eof, t_sof, msg, tx.name, receivers, o.eof_bits)
+        failed = ErrorFrame(t_sof + end, o.kind, tx.name, msg, t_sof, t_sof + flag, o.detected, delivered=delivered,
+                            detector=stations[o.detector].name)
+        out, stats, copy = self._out, self._stats, self._delivered_copy
         for k in range(1, n + 1):
             t = t_sof + k * period
             stats.busy(t, t + busy)
             for what in events:
                 if what == ON_EOF:
-                    out.append(FrameDelivered(t + eof, t, self._delivered_copy(msg, t + eof), tx.name, receivers,
-                                              o.eof_bits))
+                    out.append(restamped(taken, t_ns=t + eof, start_ns=t, msg=copy(msg, t + eof)))
                 else:
-                    out.append(ErrorFrame(t + end, o.kind, tx.name, msg, t, t + flag, o.detected,
-                                          delivered=delivered, detector=detector))
+                    out.append(restamped(failed, t_ns=t + end, start_ns=t, flag_ns=t + flag))
         for c, d in zip(stations, deltas):
             c.tx_count, c.rx_count, c.tx_errors = c.tx_count + n * d[0], c.rx_count + n * d[1], c.tx_errors + n * d[2]
         stats.error(o.kind, n)

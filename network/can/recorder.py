@@ -13,6 +13,7 @@ bus.log``).
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import can
@@ -41,24 +42,51 @@ class BusRecorder:
         self.epoch_s = epoch_s
         self.frames = 0
         self._file = None
+        self._tails: dict[tuple, str] | None = None   # candump: each frame's line after its stamp
+        self._first_stamp: float | None = None
         if self.path.suffix == ".log":
             # our own file, so a kill -9 leaves whole lines at most 100 ms of virtual time behind
             self._file = RecordFile(self.path)
             self._writer = can.CanutilsLogWriter(self._file.file, channel=channel)
+            self._tails = {}
         else:
             self._writer = can.Logger(self.path)
 
     def record(self, msg: can.Message) -> None:
         """``msg.timestamp`` is the frame's virtual time in seconds."""
         t_ns = int(round(msg.timestamp * 1e9))
-        msg = can.Message(timestamp=bus_timestamp(msg.timestamp, self.epoch_s), arbitration_id=msg.arbitration_id,
-                          is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                          is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
-                          channel=self.channel if msg.channel is None else msg.channel, is_rx=True)
-        self._writer.on_message_received(msg)
+        stamp = bus_timestamp(msg.timestamp, self.epoch_s)
+        if self._first_stamp is not None:
+            self._record_line(msg, stamp, t_ns)
+            return
+        if self._tails is not None:
+            self._first_stamp = stamp        # what the writer holds every later stamp to
+        self._writer.on_message_received(self._stamped(msg, stamp))
         self.frames += 1
         if self._file is not None:
             self._file.written(t_ns)
+
+    def _record_line(self, msg: can.Message, stamp: float, t_ns: int) -> None:
+        """A candump line as ``CanutilsLogWriter`` writes it, its text after the stamp kept per
+        frame: a bus writes the same few frames all the time (a lone transmitter retrying,
+        seen by the tap, thousands a second), and the writer's formatting costs more than the rest."""
+        key = (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_error_frame, msg.is_fd,
+               msg.bitrate_switch, msg.error_state_indicator, msg.channel, msg.dlc, bytes(msg.data))
+        tail = self._tails.get(key)
+        if tail is None:
+            line = io.StringIO()
+            writer = can.CanutilsLogWriter(line, channel=self.channel)
+            writer.on_message_received(self._stamped(msg, 0.0))
+            tail = self._tails[key] = line.getvalue()[len(f"({0.0:f})"):]
+        self._file.file.write(f"({max(stamp, self._first_stamp):f})" + tail)      # as the writer clamps it
+        self.frames += 1
+        self._file.written(t_ns)
+
+    def _stamped(self, msg: can.Message, timestamp: float) -> can.Message:
+        return can.Message(timestamp=timestamp, arbitration_id=msg.arbitration_id,
+                           is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                           is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
+                           channel=self.channel if msg.channel is None else msg.channel, is_rx=True)
 
     def close(self) -> None:
         self._writer.stop()
