@@ -25,6 +25,10 @@ exactly, frame by frame:
   :class:`frame.FrameReceiver`), sends its active or passive error flag, the others
   answer, delimiters and intermission follow; counters, error-passive, bus-off and
   recovery as in :mod:`controller`; automatic retransmission.
+* **Repeats** - a replay with nothing random in it is kept (:class:`_Outcome`) and used
+  again for the same frames and node states; a transmitter alone with listen-only taps
+  retries inside the medium (:meth:`CanMedium._repeat`), in closed form once an attempt
+  changes no counter.  ``fast_repeats=False`` replays every attempt, the reference.
 
 Once a frame's start is decided its outcome is fixed (no later submission can be
 pending earlier), so a frame that is still on the wire at ``t_end`` keeps its
