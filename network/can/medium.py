@@ -25,6 +25,10 @@ exactly, frame by frame:
   :class:`frame.FrameReceiver`), sends its active or passive error flag, the others
   answer, delimiters and intermission follow; counters, error-passive, bus-off and
   recovery as in :mod:`controller`; automatic retransmission.
+* **Repeats** - a replay with nothing random in it is kept (:class:`_Outcome`) and used
+  again for the same frames and node states; a transmitter alone with listen-only taps
+  retries inside the medium (:meth:`CanMedium._repeat`), in closed form once an attempt
+  changes no counter.  ``fast_repeats=False`` replays every attempt, the reference.
 
 Once a frame's start is decided its outcome is fixed (no later submission can be
 pending earlier), so a frame that is still on the wire at ``t_end`` keeps its
@@ -39,13 +43,14 @@ import itertools
 import math
 import random
 from collections import deque
+from functools import partial
 from typing import Any, Callable
 
 import can
 
 from network.can import faults as fault_rules
 from network.can.controller import ERROR_PASSIVE, RECOVERY_OCCURRENCES, Controller, Pending
-from network.can.events import ErrorFrame, FaultApplied, FrameDelivered, StateChanged, TxConfirmed
+from network.can.events import ErrorFrame, FaultApplied, FrameDelivered, StateChanged, TxConfirmed, restamped
 from network.can.frame import IFS_BITS, MIN_FRAME_BITS, EncodedFrame, FrameReceiver, encode
 from network.can.stats import BusStats, id_label
 from network.errors import ConfigError
@@ -58,6 +63,8 @@ SUSPEND_BITS = 8             # error-passive transmitter, ISO 11898-1 §10.4.6.4
 RECOVERY_RUN_BITS = 11       # bus-off recovery counts runs of 11 recessive bits
 BITRATES = (1_000_000, 800_000, 500_000, 250_000, 125_000, 100_000, 50_000, 20_000, 10_000)
 NEVER = 1 << 62              # later than any frame bit
+OUTCOMES_KEPT = 64           # outcomes of disturbed frames kept for their repeats
+PROMISE_NS = 10_000_000      # how far ahead a bus that can deliver nothing says so
 
 # what a station is doing, bit by bit, in a disturbed frame
 FRAME, EOF_LAST, INTERMISSION, FLAG, OVERLOAD, DELIMITER, DONE = range(7)
@@ -202,10 +209,74 @@ def _replay(stations: list[_Station], flip: int | None, ack_dropped: bool) -> in
     raise AssertionError("a disturbed CAN frame did not end")   # every path ends well inside the limit
 
 
+def _counters(c: Controller) -> tuple[int, ...]:
+    """What fixes a node's next attempts (error counters, bus-off), then what only counts."""
+    return c.tec, c.rec, c.bus_off, c.tx_count, c.rx_count, c.tx_errors
+
+
+# the effects of a disturbed frame, each at its own bit (see _Outcome)
+ON_TX_FLAG, ON_RX_FLAG, ON_RULE2, ON_EOF, ON_ERROR, ON_END = range(6)
+
+
+class _Outcome:
+    """What a disturbed frame does, from its bit-level replay, in bits from its SOF.
+
+    Stations are numbered senders first, then receivers.  ``effects`` are
+    ``(bit, what, station, passive-ACK exception)`` in the order they happen (ties in the
+    order a controller would take them), ending after the bit: a station's error flag
+    (counters, rules 1 and 3), REC rule 2, the frame's end (deliveries, confirmations),
+    the error counted in the statistics, the end of the error frame."""
+
+    __slots__ = ("primary", "eof_bits", "bus_free_bits", "recessive_bits", "effects", "valid", "sent", "kind",
+                 "detector", "detected", "end_bits")
+
+    @classmethod
+    def of_replay(cls, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                  flip: int | None, local: dict[str, int], ack_dropped: bool) -> "_Outcome":
+        txs = [_Station(c, item) for item, c in senders]
+        rxs = [_Station(c, None, local.get(c.name)) for c in receivers]
+        stations = txs + rxs
+        last_dominant = _replay(stations, flip, ack_dropped)
+        o = cls()
+        o.primary = max(range(len(txs)), key=lambda k: NEVER if txs[k].detected is None else txs[k].detected)
+        o.eof_bits = txs[o.primary].enc.length_bits
+        # a passive receiver's flag changes nothing on the bus: the others do not wait for it
+        timed = [s for s in stations if s.item is not None or s.detected is None or s.active]
+        o.bus_free_bits = max(s.end for s in timed) + IFS_BITS
+        o.recessive_bits = last_dominant + 1
+        flagged = sorted((k for k, s in enumerate(stations) if s.detected is not None),
+                         key=lambda k: stations[k].detected)
+        o.valid = [len(txs) + k for k, s in enumerate(rxs) if s.valid_bit is not None]
+        o.sent = [k for k, s in enumerate(txs) if s.detected is None]
+        effects = []
+        for k in flagged:
+            s = stations[k]
+            if k < len(txs):
+                effects.append((s.detected + 1, ON_TX_FLAG, k, s.kind == "ack" and not s.dominant_in_flag))
+            else:
+                effects.append((s.detected + 1, ON_RX_FLAG, k, False))
+            if s.rule2_bit is not None:
+                effects.append((s.rule2_bit + 1, ON_RULE2, k, False))
+        if o.valid or o.sent:
+            effects.append((o.eof_bits, ON_EOF, o.primary, False))
+        o.kind, o.detector, o.detected, o.end_bits = "", 0, 0, 0
+        if flagged:
+            first = stations[flagged[0]]
+            o.kind, o.detector, o.detected = first.kind, flagged[0], first.detected
+            visible = [stations[k].end for k in flagged if stations[k] in timed]
+            o.end_bits = max(visible or [stations[k].end for k in flagged])
+            effects.append((first.detected + 1, ON_ERROR, flagged[0], False))
+            effects.append((o.end_bits, ON_END, o.primary, False))
+        effects.sort(key=lambda e: e[0])          # stable: the order the medium queued them in
+        o.effects = effects
+        return o
+
+
 class CanMedium:
     """One classical CAN bus.  See the module docstring for the model."""
 
-    def __init__(self, bitrate: int = 1_000_000, seed: int = 1, faults: dict[str, Any] | None = None) -> None:
+    def __init__(self, bitrate: int = 1_000_000, seed: int = 1, faults: dict[str, Any] | None = None,
+                 fast_repeats: bool = True) -> None:
         if bitrate not in BITRATES:
             raise ConfigError(f"can.bitrate = {bitrate!r}: expected one of {', '.join(map(str, BITRATES))} bit/s")
         self.bitrate = bitrate
@@ -233,6 +304,12 @@ class CanMedium:
         self._last_sof_ns = -1
         self._last_outcome_ns = 0        # the instant of the latest effect of a frame
         self.min_frame_ns = MIN_FRAME_BITS * self.bit_ns   # no frame ends sooner after it is submitted
+        # False: every disturbed frame replayed bit by bit and one frame per action, as the
+        # reference the fast path of repeated frames is tested against
+        self.fast_repeats = fast_repeats
+        self._outcomes_seen: dict[tuple, _Outcome] = {}
+        self._wire_delivery_ns: int | None = None   # when the frame on the wire reaches a node not listen-only
+        self._promised_ns = 0            # no such delivery before this, next_delivery_bound_ns said
 
     # ------------------------------------------------------------- public API
     def attach(self, name: str, tx_order: str = "priority", tx_buffers: int = 3, listen_only: bool = False) -> None:
@@ -283,13 +360,41 @@ class CanMedium:
         return self._bus_free_ns
 
     def next_delivery_bound_ns(self) -> int | None:
-        """A lower bound on the instant of the next frame delivery from what was submitted
-        (the frame on the wire, or the next arbitration + the shortest frame), or None."""
+        """A lower bound on the instant of the next frame delivery to a node that is not
+        listen-only, from what was submitted (the frame on the wire, or the next arbitration
+        + the shortest frame), or None.
+
+        A bus that can deliver nothing to such a node (:meth:`_delivers_nothing`: a lone
+        transmitter retrying for ever) promises so up to the next scheduled fault, and
+        ``PROMISE_NS`` past ``now_ns`` at most: the conductor need not stop at each retry."""
         t_sof = self._next_sof_ns()
         bound = None if t_sof is None else t_sof + self.min_frame_ns
         if self._outcomes and (bound is None or self._outcomes[0][0] < bound):
             bound = self._outcomes[0][0]
+        if bound is not None and self.fast_repeats and self._delivers_nothing():
+            promise = self.now_ns + PROMISE_NS
+            if self._timeline:
+                promise = min(promise, self._timeline[0][0] + self.min_frame_ns)
+            if self._wire_delivery_ns is not None and self._wire_delivery_ns >= self.now_ns:
+                promise = min(promise, self._wire_delivery_ns)
+            bound = max(bound, promise)
+            self._promised_ns = max(self._promised_ns, bound)
         return bound
+
+    def _delivers_nothing(self) -> bool:
+        """No frame can reach a node that is not listen-only until a fault changes the bus:
+        at most one such node is on the bus, and then no listen-only node has a frame for
+        it, and no bus-off node is counting its way back."""
+        talkers, taps_sending = 0, False
+        for c in self._nodes.values():
+            if c.bus_off and c.plugged:
+                return False
+            if c.on_bus:
+                if not c.listen_only:
+                    talkers += 1
+                elif c.queue:
+                    taps_sending = True
+        return talkers == 0 or (talkers == 1 and not taps_sending)
 
     def _quiet_until(self, t_end_ns: int) -> bool:
         return (not self._outcomes or self._outcomes[0][0] >= t_end_ns) \
@@ -302,17 +407,24 @@ class CanMedium:
         return t_ns > self._last_sof_ns and self._bus_free_ns >= self.now_ns
 
     def inject(self, kind: str, **params: Any) -> tuple[int, dict[str, Any]]:
-        """Apply a fault at ``now_ns`` (at the next frame boundary if a frame is on the wire);
-        returns that instant and the checked parameters (what a replay gives again).
+        """Apply a fault at ``now_ns`` (at the next frame boundary if a frame is on the wire;
+        a ``plug`` or ``babbling`` no sooner than the bus's promise, see
+        :meth:`next_delivery_bound_ns`); returns that instant and the checked parameters
+        (what a replay gives again).
 
         The :class:`FaultApplied` event comes with the next :meth:`advance`.
         """
         params = fault_rules.validate_inject(kind, params)
         if kind != "babbling" and "node" in params:
             self._controller(params["node"])
-        at = sum(1 for t, _, _ in self._timeline if t <= self.now_ns)
-        self._timeline.insert(at, (self.now_ns, kind, params))
-        return self.now_ns, params
+        t_ns = self.now_ns
+        if kind in ("plug", "babbling"):
+            # they may let a frame reach a node sooner than the bus promised the conductor
+            # it could not (next_delivery_bound_ns): they wait until that promise is kept
+            t_ns = max(t_ns, self._promised_ns - self.min_frame_ns)
+        at = sum(1 for t, _, _ in self._timeline if t <= t_ns)
+        self._timeline.insert(at, (t_ns, kind, params))
+        return t_ns, params
 
     def stats(self) -> dict:
         out = {"bitrate": self.bitrate, "now_ns": self.now_ns,
@@ -350,7 +462,7 @@ class CanMedium:
         if recovery is not None and recovery[0] <= horizon and recovery[0] < t_end_ns:
             return lambda: self._recover(*recovery)
         if t_sof is not None and t_sof < t_end_ns:
-            return lambda: self._start_frame(t_sof)
+            return lambda: self._start_frame(t_sof, t_end_ns)
         return None
 
     def _next_sof_ns(self) -> int | None:
@@ -379,7 +491,7 @@ class CanMedium:
                 c.recovery_count += runs
 
     # ----------------------------------------------------------- one frame
-    def _start_frame(self, t_sof: int) -> None:
+    def _start_frame(self, t_sof: int, t_end_ns: int) -> None:
         self._last_sof_ns = t_sof
         self._count_recessive_runs(t_sof)
         offers = [(item, c) for c in self._nodes.values() if (item := c.candidate(t_sof)) is not None]
@@ -400,7 +512,7 @@ class CanMedium:
         if acked and not ack_dropped and flip is None and not local and same:
             self._success(t_sof, item, tx, enc, receivers, senders[1:])
         else:
-            self._disturbed(t_sof, senders, receivers, flip, local or {}, ack_dropped)
+            self._disturbed(t_sof, senders, receivers, flip, local or {}, ack_dropped, t_end_ns)
 
     def _receiver_flips(self, receivers: list[Controller], n_bits: int) -> dict[str, int]:
         """The first bit of this frame that each receiver samples wrong on its own, if any."""
@@ -426,6 +538,7 @@ class CanMedium:
         t_eof = t_sof + enc.length_bits * self.bit_ns
         bus_free = t_eof + IFS_BITS * self.bit_ns
         self._claim_bus(t_sof, bus_free, t_sof + (enc.stuffed_len + 2) * self.bit_ns)
+        self._wire_delivery_ns = t_eof if any(not c.listen_only for c in receivers) else None
 
         def done() -> None:
             msg = self._deliver(t_sof, item, tx, enc, receivers)
@@ -439,65 +552,162 @@ class CanMedium:
         self._schedule(t_eof, done)
 
     def _disturbed(self, t_sof: int, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
-                   flip: int | None, local: dict[str, int], ack_dropped: bool) -> None:
+                   flip: int | None, local: dict[str, int], ack_dropped: bool, t_end_ns: int) -> None:
         """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit."""
-        bit = self.bit_ns
-        txs = [_Station(c, item) for item, c in senders]
-        rxs = [_Station(c, None, local.get(c.name)) for c in receivers]
-        last_dominant = _replay(txs + rxs, flip, ack_dropped)
-        primary = max(txs, key=lambda s: NEVER if s.detected is None else s.detected)
-        item, tx, enc = primary.item, primary.ctrl, primary.enc
-        t_eof = t_sof + enc.length_bits * bit
-        # a passive receiver's flag changes nothing on the bus: the others do not wait for it
-        timed = [s for s in txs + rxs if s.item is not None or s.detected is None or s.active]
-        bus_free = t_sof + (max(s.end for s in timed) + IFS_BITS) * bit
-        self._claim_bus(t_sof, bus_free, t_sof + (last_dominant + 1) * bit)
-        flagged = sorted((s for s in txs + rxs if s.detected is not None), key=lambda s: s.detected)
-        for s in flagged:
-            t_flag = t_sof + (s.detected + 1) * bit
-            self._schedule(t_flag, self._flag_counter(t_flag, s))
-            if s.rule2_bit is not None:
-                t2 = t_sof + (s.rule2_bit + 1) * bit
-                self._schedule(t2, lambda s=s, t2=t2: self._counted(t2, s.ctrl, s.ctrl.rx_error_after_flag))
-        valid = [s for s in rxs if s.valid_bit is not None]
-        sent = [s for s in txs if s.detected is None]
+        stations = [c for _, c in senders] + receivers
+        self._apply(t_sof, senders, stations, self._outcome(senders, receivers, flip, local, ack_dropped), t_end_ns)
+        if self.fast_repeats and len(senders) == 1 and flip is None and not local and not ack_dropped \
+                and not any(c.can_ack for c in receivers):
+            self._repeat(senders, receivers, t_sof, t_end_ns)
 
-        def done() -> None:
-            if valid:
-                self._deliver(t_sof, item, tx, enc, [s.ctrl for s in valid])
-            for s in sent:
-                s.ctrl.remove(s.item)
-                self._counted(t_eof, s.ctrl, s.ctrl.tx_success)
-                self._out.append(TxConfirmed(t_eof, s.ctrl.name, s.item.msg))
-                self._after_transmission(s.ctrl, s.item, bus_free, t_eof)
-            if primary in sent:
-                self._stats.frame(id_label(item.msg.arbitration_id, item.msg.is_extended_id), t_eof,
-                                  enc.length_bits, t_eof - item.t_ready_ns)
-        if valid or sent:
-            self._schedule(t_eof, done)
-        if not flagged:
+    def _outcome(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                 flip: int | None, local: dict[str, int], ack_dropped: bool) -> "_Outcome":
+        """The replay's outcome.  Without a random draw in it (no flip, no dropped ACK) it is
+        a function of the frames and of what each node's state makes it send, so it is kept
+        and used again: a lone transmitter's retries replay one attempt, not every one."""
+        if not self.fast_repeats or flip is not None or local or ack_dropped:
+            return _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
+        key = (tuple(encode(item.msg) for item, _ in senders),
+               tuple((c.sends_active_flags, c.can_ack, c.listen_only) for _, c in senders),
+               tuple((c.sends_active_flags, c.can_ack, c.listen_only) for c in receivers))
+        outcome = self._outcomes_seen.get(key)
+        if outcome is None:
+            if len(self._outcomes_seen) >= OUTCOMES_KEPT:
+                self._outcomes_seen.clear()
+            outcome = self._outcomes_seen[key] = _Outcome.of_replay(senders, receivers, flip, local, ack_dropped)
+        return outcome
+
+    def _repeat(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
+                t_sof: int, t_end_ns: int) -> None:
+        """A transmitter alone with nodes that cannot ACK (listen-only taps) fails the same
+        way on every retry: start its next attempts here, without the round trip through
+        :meth:`advance`'s loop, for as long as nothing could make one differ from the bus's
+        own sequence: a due fault, another node's frame becoming ready, one of its own
+        loaded frames becoming ready (it might win the next arbitration), a bus-off node
+        counting recessive runs, a disturbance drawn at random, the window's end."""
+        item, tx = senders[0]
+        if self._outcomes or self.bit_error_rate > 0.0 \
+                or any(c.name in self._rx_scripted or self._rx_rates.get(c.name) for c in receivers) \
+                or any(c.bus_off and c.plugged for c in self._nodes.values()):
             return
-        first = flagged[0]
-        flag_ns = t_sof + (first.detected + 1) * bit
-        self._schedule(flag_ns, lambda: self._stats.error(first.kind))
-        visible = [s.end for s in flagged if s in timed]
-        end_ns = t_sof + max(visible or [s.end for s in flagged]) * bit
+        limit = t_end_ns
+        if self._timeline:
+            limit = min(limit, self._timeline[0][0])       # a fault due at a SOF comes before it
+        for c in self._nodes.values():
+            ready = c.earliest_ready_ns() if c is not tx else None
+            if ready is not None:
+                limit = min(limit, ready)
+        for p in tx.queue[: tx.tx_buffers]:
+            if p.t_ready_ns > t_sof:
+                limit = min(limit, p.t_ready_ns)
+        stations = [tx] + receivers
+        while not self._outcomes and tx.on_bus:
+            t_sof = max(self._bus_free_ns, tx.earliest_ready_ns())
+            if t_sof >= limit:
+                return
+            outcome = self._outcome(senders, receivers, None, {}, False)
+            if outcome.sent:                                # it succeeded after all: the full path
+                return
+            before = [_counters(c) for c in stations]
+            self._last_sof_ns = t_sof
+            self._apply(t_sof, senders, stations, outcome, t_end_ns)
+            after = [_counters(c) for c in stations]
+            if not self._outcomes and all(a[:3] == b[:3] for a, b in zip(after, before)):
+                deltas = [tuple(x - y for x, y in zip(a[3:], b[3:])) for a, b in zip(after, before)]
+                self._repeat_steady(tx, item.msg, stations, outcome, t_sof, deltas, limit, t_end_ns)
 
-        def finished() -> None:
-            self._out.append(ErrorFrame(end_ns, first.kind, tx.name, item.msg, t_sof, flag_ns, first.detected,
-                                        delivered=bool(valid), detector=first.ctrl.name))
-            for s in txs:
-                if s.detected is not None:
-                    self._after_transmission(s.ctrl, None, bus_free, end_ns)
-        self._schedule(end_ns, finished)
+    def _repeat_steady(self, tx: Controller, msg: can.Message, stations: list[Controller], o: _Outcome,
+                       t_sof: int, deltas: list[tuple[int, ...]], limit: int, t_end_ns: int) -> None:
+        """The attempt at ``t_sof`` left every error counter and state as it found them (an
+        error-passive lone transmitter: TEC stays at 128), so each next one is the same
+        attempt, ``period`` later: its counts in closed form, its events one by one.
+        Attempts start before ``limit`` and end before ``t_end_ns``, as in :meth:`_repeat`."""
+        bit = self.bit_ns
+        period = max(self._bus_free_ns, tx.earliest_ready_ns()) - t_sof
+        last = o.effects[-1][0] * bit
+        n = min((limit - 1 - t_sof) // period, (t_end_ns - 1 - last - t_sof) // period)
+        if n <= 0:
+            return
+        busy, eof, end, flag = o.bus_free_bits * bit, o.eof_bits * bit, o.end_bits * bit, (o.detected + 1) * bit
+        receivers = tuple(stations[k].name for k in o.valid)
+        delivered = bool(o.valid)
+        # its events, in the order of its effects (one that changes no counter sends no StateChanged)
+        events = [what for _, what, _, _ in o.effects if what == ON_END or (what == ON_EOF and delivered)]
+        taken = FrameDelivered(t_sof + eof, t_sof, msg, tx.name, receivers, o.eof_bits)
+        failed = ErrorFrame(t_sof + end, o.kind, tx.name, msg, t_sof, t_sof + flag, o.detected, delivered=delivered,
+                            detector=stations[o.detector].name)
+        out, stats, copy = self._out, self._stats, self._delivered_copy
+        for k in range(1, n + 1):
+            t = t_sof + k * period
+            stats.busy(t, t + busy)
+            for what in events:
+                if what == ON_EOF:
+                    out.append(restamped(taken, t_ns=t + eof, start_ns=t, msg=copy(msg, t + eof)))
+                else:
+                    out.append(restamped(failed, t_ns=t + end, start_ns=t, flag_ns=t + flag))
+        for c, d in zip(stations, deltas):
+            c.tx_count, c.rx_count, c.tx_errors = c.tx_count + n * d[0], c.rx_count + n * d[1], c.tx_errors + n * d[2]
+        stats.error(o.kind, n)
+        t = t_sof + n * period
+        self._bus_free_ns, self._recessive_since_ns = t + busy, t + o.recessive_bits * bit
+        self._last_sof_ns = t
+        self._last_outcome_ns = max(self._last_outcome_ns, t + last)
+        self._after_transmission(tx, None, t + busy, t + end)
 
-    def _flag_counter(self, t_ns: int, s: "_Station") -> Callable[[], None]:
-        """Rules 1 and 3 (Bosch CAN 2.0 part B §8), counted as the station starts its flag."""
-        c = s.ctrl
-        if s.item is None:
-            return lambda: self._counted(t_ns, c, c.rx_error)
-        exception = s.kind == "ack" and not s.dominant_in_flag
-        return lambda: self._counted(t_ns, c, lambda: c.tx_error(passive_ack_exception=exception))
+    def _apply(self, t_sof: int, senders: list[tuple[Pending, Controller]], stations: list[Controller],
+               o: _Outcome, t_end_ns: int) -> None:
+        """Start a disturbed frame: its effects before ``t_end_ns`` at once, in their order,
+        the others queued for the next advance (nothing else can come between them)."""
+        bit = self.bit_ns
+        self._claim_bus(t_sof, t_sof + o.bus_free_bits * bit, t_sof + o.recessive_bits * bit)
+        self._wire_delivery_ns = t_sof + o.eof_bits * bit \
+            if any(not stations[k].listen_only for k in o.valid) else None
+        effects = o.effects
+        for k, effect in enumerate(effects):
+            t_ns = t_sof + effect[0] * bit
+            if t_ns >= t_end_ns:
+                for later in effects[k:]:
+                    self._schedule(t_sof + later[0] * bit, partial(self._effect, t_sof, senders, stations, o, later))
+                return
+            if t_ns > self._last_outcome_ns:
+                self._last_outcome_ns = t_ns
+            self._effect(t_sof, senders, stations, o, effect)
+
+    def _effect(self, t_sof: int, senders: list[tuple[Pending, Controller]], stations: list[Controller],
+                o: _Outcome, effect: tuple[int, int, int, bool]) -> None:
+        bit = self.bit_ns
+        t_ns = t_sof + effect[0] * bit
+        what, c = effect[1], stations[effect[2]]
+        if what == ON_TX_FLAG:                    # rule 3, counted as the station starts its flag
+            self._counted(t_ns, c, partial(c.tx_error, passive_ack_exception=effect[3]))
+        elif what == ON_RX_FLAG:                  # rule 1
+            self._counted(t_ns, c, c.rx_error)
+        elif what == ON_RULE2:
+            self._counted(t_ns, c, c.rx_error_after_flag)
+        elif what == ON_ERROR:
+            self._stats.error(o.kind)
+        else:
+            item, tx = senders[o.primary]
+            bus_free = t_sof + o.bus_free_bits * bit
+            if what == ON_EOF:
+                enc = encode(item.msg)
+                if o.valid:
+                    self._deliver(t_sof, item, tx, enc, [stations[k] for k in o.valid])
+                for k in o.sent:
+                    it, c = senders[k]
+                    c.remove(it)
+                    self._counted(t_ns, c, c.tx_success)
+                    self._out.append(TxConfirmed(t_ns, c.name, it.msg))
+                    self._after_transmission(c, it, bus_free, t_ns)
+                if o.primary in o.sent:
+                    self._stats.frame(id_label(item.msg.arbitration_id, item.msg.is_extended_id), t_ns,
+                                      enc.length_bits, t_ns - item.t_ready_ns)
+            else:                                 # ON_END: the error frame is over
+                self._out.append(ErrorFrame(t_ns, o.kind, tx.name, item.msg, t_sof, t_sof + (o.detected + 1) * bit,
+                                            o.detected, delivered=bool(o.valid), detector=stations[o.detector].name))
+                for k, (_, c) in enumerate(senders):
+                    if k not in o.sent:
+                        self._after_transmission(c, None, bus_free, t_ns)
 
     # --------------------------------------------------------------- helpers
     def _deliver(self, t_sof: int, item: Pending, tx: Controller, enc: EncodedFrame,
