@@ -255,18 +255,20 @@ def dbc_frame_names(run_dir: str) -> dict[int, str]:
 def _kernel_lines(role: str, report: dict[str, Any]) -> list[str]:
     """A firmware's mode with why it stopped, and each task's health: a deadline miss or a
     lost release is what a user of a real-time controller looks for first."""
-    if "mode" not in report:
+    if "mode" not in report and not report.get("tasks"):
         return []
     psoc = report
-    mode = psoc["mode"]
-    if psoc.get("stop_reason"):
-        mode += f" ({psoc['stop_reason']})"
-    lines = [f"  {role:<13} mode {mode}"]
+    lines = []
+    if "mode" in report:
+        mode = psoc["mode"]
+        if psoc.get("stop_reason"):
+            mode += f" ({psoc['stop_reason']})"
+        lines.append(f"  {role:<13} mode {mode}")
     if psoc.get("last_rejection"):
         lines.append(f"  last refused  {psoc['last_rejection']}")
     tasks = psoc.get("tasks") or {}
     if tasks:
-        lines.append("  task           releases  worst response  deadline misses  lost releases")
+        lines.append(f"  {role + ' task':<14} releases  worst response  deadline misses  lost releases")
         for name, task in tasks.items():
             worst = f"{task['max_response_us'] / 1000:.2f} ms" if task["releases"] else "-"
             lines.append(f"  {name:<14} {task['releases']:>8}  {worst:>14}"

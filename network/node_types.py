@@ -10,8 +10,9 @@ looked up in
        battery-monitor = "battery_board.node:BatteryMonitor"
 
    This project registers its own types in exactly the same way;
-2. or, written ``"package.module:Class"``, the class itself, importable from ``sys.path``
-   (a node in a folder of one's own, before it is a package).
+2. or, written ``"package.module:Class"``, the class itself, importable from the folder of
+   the network description that names it, or from ``sys.path`` (a node in a folder of
+   one's own, before it is a package).
 
 A node type is a :class:`network.participant.Participant` subclass; its class attributes
 say what the backplane needs to know of it (see that class). Only the type asked for is
@@ -21,8 +22,10 @@ imported, so a command answers at once whatever else is installed.
 from __future__ import annotations
 
 import importlib
+import sys
 from dataclasses import dataclass
 from importlib import metadata
+from pathlib import Path
 
 from network.errors import ConfigError
 from network.participant import Participant
@@ -48,11 +51,14 @@ def installed() -> list[InstalledType]:
     return [found[name] for name in sorted(found)]
 
 
-def find(type_name: str) -> type[Participant]:
-    """The participant class of node type ``type_name``, or a ConfigError saying what is installed."""
+def find(type_name: str, base_dir: str | Path | None = None) -> type[Participant]:
+    """The participant class of node type ``type_name``, or a ConfigError saying what is
+    installed; a ``module:Class`` reference is looked for in ``base_dir`` first."""
     if not isinstance(type_name, str) or not type_name:
         raise ConfigError(f"node type {type_name!r}: give the name of an installed node type")
     if ":" in type_name:
+        if base_dir is not None and str(base_dir) not in sys.path:
+            sys.path.insert(0, str(base_dir))      # the user's own modules, beside their description
         return _load(type_name, type_name)
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP, name=type_name):
         return _load(ep.value, type_name)

@@ -38,9 +38,9 @@ SCENARIO_GROUP = "axebot.scenarios"
 def _scenario_dirs() -> list[Path]:
     """The folders of built-in scenarios: each package registers one under the entry point
     group ``axebot.scenarios`` (its value a package whose folder holds the TOML files; this
-    project's own is named ``axebot``). Package data, so an installed wheel finds them as a
-    source checkout does; a wheel is installed unzipped, so each is a real directory that
-    includes resolve against."""
+    project's own is named ``axebot``). Package data, so an installed distribution finds
+    them as a source checkout does; it is installed unzipped, so each is a real directory
+    that includes resolve against."""
     entries = sorted(metadata.entry_points(group=SCENARIO_GROUP), key=lambda ep: (ep.name != "axebot", ep.name))
     return [Path(str(resources.files(ep.value))) for ep in entries]
 
@@ -90,19 +90,25 @@ def loads(text: str, base_dir: Path = SCENARIO_DIR) -> dict[str, Any]:
     return _merge_includes(raw, base_dir, seen=())
 
 
-def _load_with_includes(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+def read_toml(path: Path, what: str, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A TOML file of ``what`` (a scenario, a network description), or a ConfigError of one
+    line: missing, not text, unreadable, not TOML, or an include cycle through ``seen``."""
     if path in seen:
         raise ConfigError(f"{path}: include cycle through {' -> '.join(map(str, seen))}")
     try:
-        raw = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
     except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text file; a scenario is TOML (UTF-8)") from None
+        raise ConfigError(f"{path}: not a text file; a {what} is TOML (UTF-8)") from None
     except OSError as err:
         raise ConfigError(f"{path}: cannot read ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: {err}") from None
+
+
+def _load_with_includes(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    raw = read_toml(path, "scenario", seen)
     return _merge_includes(raw, path.parent, seen + (path,))
 
 

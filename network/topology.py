@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import re
-import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -47,7 +46,7 @@ from typing import Any, Callable
 from network import fleet
 from network.errors import ConfigError
 from network.participant import Participant
-from network.scenario import check_keys
+from network.scenario import check_keys, read_toml
 
 NETWORK_FILE = "network.json"
 TOP_KEYS = ("name", "description", "goal_node", "node", "can", "ethernet", "wire", "source_dir", "include")
@@ -64,12 +63,13 @@ class NodeSpec:
     type_name: str
     shared: bool
     settings: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    base_dir: str | None = None           # where a module:Class type is looked for first
 
     @cached_property
     def cls(self) -> type[Participant]:
         """The node type's class, imported on first use."""
         from network import node_types
-        return node_types.find(self.type_name)
+        return node_types.find(self.type_name, self.base_dir)
 
 
 @dataclass(frozen=True)
@@ -209,16 +209,7 @@ def load_file(path: Path, find: Callable[[str], Path] | None = None) -> Topology
 
 def _load_raw(path: Path, find: Callable[[str], Path] | None, seen: tuple[Path, ...]) -> dict[str, Any]:
     path = path.resolve()
-    if path in seen:
-        raise ConfigError(f"{path}: include cycle through {' -> '.join(map(str, seen))}")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: network description not found") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read the network description ({err})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: {err}") from None
+    raw = read_toml(path, "network description", seen)
     for bus in [b for kind in ("can", "ethernet") for b in raw.get(kind, []) if isinstance(b, dict)]:
         dbc = bus.get("dbc", [])
         if isinstance(dbc, list):           # each file's DBCs are relative to that file
@@ -287,7 +278,8 @@ def parse(raw: Any, where: str = "network") -> Topology:
     name = raw.get("name")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}: network.name: give the network a name")
-    nodes = tuple(_node(entry, i) for i, entry in enumerate(_list(raw, "node")))
+    source = raw.get("source_dir") if isinstance(raw.get("source_dir"), str) else None
+    nodes = tuple(_node(entry, i, source) for i, entry in enumerate(_list(raw, "node")))
     if not nodes:
         raise ConfigError(f"network {name}: no [[node]]: a network has at least one node")
     names = [n.name for n in nodes]
@@ -365,7 +357,7 @@ def _list(raw: dict, key: str) -> list:
     return value
 
 
-def _node(entry: dict, i: int) -> NodeSpec:
+def _node(entry: dict, i: int, base_dir: str | None) -> NodeSpec:
     where = f"node[{i}]"
     check_keys(entry, NODE_KEYS, where)
     name, type_name, shared = entry.get("name"), entry.get("type"), entry.get("shared", False)
@@ -379,7 +371,7 @@ def _node(entry: dict, i: int) -> NodeSpec:
     settings = entry.get("settings", {})
     if not isinstance(settings, dict):
         raise ConfigError(f"{where}.settings: a table of the node's own set-up")
-    return NodeSpec(name, type_name, shared, settings)
+    return NodeSpec(name, type_name, shared, settings, base_dir)
 
 
 def _bus(kind: str, entry: dict, i: int, robot_nodes: set[str], network: str) -> BusSpec:

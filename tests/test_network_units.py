@@ -129,3 +129,15 @@ def test_a_description_belongs_to_its_own_file(tmp_path):
     assert "description" not in scenario.load(mine)
     assert "point stabilisation" in scenario.load("point")["description"]
 
+
+
+def test_a_flood_of_malformed_messages_costs_a_few_log_lines_and_keeps_its_exact_count(caplog):
+    from network.malformed import LOG_FIRST, MalformedCount
+    counter = MalformedCount("gateway")
+    with caplog.at_level("WARNING", logger="network.malformed"):
+        for t in range(1000):
+            counter.drop("can_frame", t, "0x340: unknown identifier")
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == LOG_FIRST + 2                        # the first ten, then at 100 and 1000
+    assert lines[-1].startswith("gateway t=999 ns: 1000 malformed can_frame dropped so far")
+    assert counter.status()["by_kind"] == {"can_frame": 1000}
