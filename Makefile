@@ -5,22 +5,38 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+# what `make demo` needs: the package and its runtime dependencies
+RUNTIME := $(VENV)/.runtime-installed
+# what `make test` needs on top: the test extras
 STAMP := $(VENV)/.installed
 
-.PHONY: demo demo-hosts test bench wheel-check clean
+.PHONY: demo demo-hosts test check bench wheel-check clean
 
-$(STAMP): pyproject.toml
+# An editable install, plus the checkout itself on the venv's path (the .pth line): a
+# script beside a checkout folder named `axebot` then imports the package, not the folder
+# (setuptools' editable finder alone comes after the folder, a namespace package).
+$(RUNTIME): pyproject.toml
+	@echo "make: creating $(VENV) with $(PYTHON) ..."
 	$(PYTHON) -m venv $(VENV)
+	@echo "make: upgrading pip in $(VENV) ..."
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	@echo "make: installing axebot-emulator and its dependencies (zenoh, numpy, matplotlib, ...) into $(VENV), about a minute ..."
+	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -c "import sys, sysconfig; print(sys.argv[1], file=open(sysconfig.get_path('purelib') + '/axebot-emulator-checkout.pth', 'w'))" "$(CURDIR)"
+	@echo "make: $(VENV) is ready: $(BIN)/axebot, or '. $(BIN)/activate' and then axebot"
+	touch $(RUNTIME)
+
+$(STAMP): $(RUNTIME)
+	@echo "make: installing the test extras (pytest, hypothesis, nbclient, ...) into $(VENV) ..."
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(RUNTIME)
 	$(BIN)/axebot up --scenario point --speed max --duration 20
 
 # every role in a network namespace of its own, the nodes joining the hub over TLS;
 # the namespaces are made for the run and deleted after it (docs/deploy.md)
-demo-hosts: $(STAMP)
+demo-hosts: $(RUNTIME)
 	$(BIN)/python -m tests.netns --scenario point --duration 20
 
 test: $(STAMP)
@@ -29,7 +45,7 @@ test: $(STAMP)
 # The wheel is the product: built, installed into a fresh venv, and run from outside the
 # source tree, so only what the wheel ships (code, scenarios, DBC) is there.
 WHEEL_DIR := build/wheel-check
-wheel-check: $(STAMP)
+wheel-check: $(RUNTIME)
 	rm -rf $(WHEEL_DIR) && mkdir -p $(WHEEL_DIR)
 	$(BIN)/python -m pip wheel --quiet --no-deps --wheel-dir $(WHEEL_DIR)/dist .
 	$(PYTHON) -m venv $(WHEEL_DIR)/venv

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -37,3 +39,15 @@ def test_schedule_help_gives_the_task_set_format_and_docs_rtos_quotes_it(capsys)
     assert "Body steps: {compute_us = N}" in epilog
     docs = (ROOT / "docs" / "rtos.md").read_text()
     assert [line for line in example if line not in docs] == []
+
+
+def test_python_dash_m_axebot_is_the_axebot_command(tmp_path):
+    """``python -m axebot`` works where the ``axebot`` script is not on the PATH (a venv not
+    activated): the same parser, the same exit codes."""
+    done = subprocess.run([sys.executable, "-m", "axebot", "--help"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("usage: axebot ") and all(name in done.stdout for name in COMMANDS)
+    refused = subprocess.run([sys.executable, "-m", "axebot", "goal", "1", "nan?", "0"], capture_output=True,
+                             text=True, cwd=tmp_path, timeout=120)
+    assert refused.returncode == 2 and refused.stderr.startswith("axebot goal: "), refused.stderr

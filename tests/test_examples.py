@@ -1,4 +1,5 @@
-"""The examples a user starts from run as shipped: the script, the sweep and the notebook."""
+"""The examples a user starts from run as shipped: the README's code, the script, the sweep and
+the notebook."""
 
 from __future__ import annotations
 
@@ -9,12 +10,26 @@ from pathlib import Path
 
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
 
 
 def run_example(name, *args, cwd):
     return subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
                           cwd=cwd, timeout=600)
+
+
+def run_script(code: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_a_script_beside_a_checkout_folder_named_axebot_imports_the_package(tmp_path):
+    """A clone in ./axebot is a folder without ``__init__.py`` beside the script: the venv
+    ``make`` builds has the checkout on its path, so the package, not that folder, is imported."""
+    (tmp_path / "axebot").mkdir()
+    out = run_script("import axebot; from axebot import Simulation; print(Simulation.__module__)", tmp_path)
+    assert out.returncode == 0, f"{out.stderr}\n(is this a venv `make` built? it puts the checkout on the path)"
+    assert out.stdout.strip() == "axebot.api"
 
 
 @pytest.mark.slow
