@@ -4,6 +4,7 @@ the notebook."""
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -19,8 +20,28 @@ def run_example(name, *args, cwd):
                           cwd=cwd, timeout=600)
 
 
+def readme_python_blocks() -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), re.MULTILINE | re.DOTALL)
+
+
 def run_script(code: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_the_readme_python_examples_do_what_their_comments_say(tmp_path):
+    """The first drives to a second goal and reaches it; the second unplugs the mbed and the
+    PSoC's CAN watchdog stops the robot. Each block runs as a user would paste it."""
+    reach, fault = readme_python_blocks()
+    out = run_script(reach, tmp_path)
+    assert out.returncode == 0, out.stderr
+    mode, error_m = out.stdout.split()
+    assert mode == "point" and float(error_m) < 0.01
+    assert f"# the summary, in memory, no plots drawn: {error_m} " in reach     # the number the README quotes
+    out = run_script(fault, tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "watchdog_stop - no CAN frame from the mbed for 200 ms"
+    assert f"# {out.stdout.strip()}" in fault
+    assert len(list((tmp_path / "runs").iterdir())) == 2
 
 
 def test_a_script_beside_a_checkout_folder_named_axebot_imports_the_package(tmp_path):
