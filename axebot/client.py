@@ -215,6 +215,13 @@ def dbc_frame_names() -> dict[int, str]:
     return {int(m[1]) & 0x1FFFFFFF: m[2] for m in re.finditer(r"^BO_\s+(\d+)\s+(\w+)\s*:", text, re.MULTILINE)}
 
 
+# What "worst (firmware)" measures, under the table: not the summary's "worst response".
+FIRMWARE_CLOCK_NOTE = (
+    "(firmware)     the PSoC's own clock (TaskStats): from the timer ISR, or the task's first run",
+    "               after its wake-up, to the loop's end; the run summary's worst response is the",
+    "               kernel trace's, from the release, the wait in the ready list included")
+
+
 def _psoc_lines(psoc: dict[str, Any]) -> list[str]:
     """The firmware's mode with why it stopped, and each task's health: a deadline miss or a
     lost release is what a user of a real-time controller looks for first."""
@@ -228,11 +235,12 @@ def _psoc_lines(psoc: dict[str, Any]) -> list[str]:
         lines.append(f"  last refused  {psoc['last_rejection']}")
     tasks = psoc.get("tasks") or {}
     if tasks:
-        lines.append("  task           releases  worst response  deadline misses  lost releases")
+        lines.append("  task           releases  worst (firmware)  deadline misses  lost releases")
         for name, task in tasks.items():
             worst = f"{task['max_response_us'] / 1000:.2f} ms" if task["releases"] else "-"
-            lines.append(f"  {name:<14} {task['releases']:>8}  {worst:>14}"
+            lines.append(f"  {name:<14} {task['releases']:>8}  {worst:>16}"
                          f"  {task['deadline_misses']:>15}  {task['lost_releases']:>13}")
+        lines += [f"  {line}" for line in FIRMWARE_CLOCK_NOTE]
         missed = [f"{name} {t['deadline_misses']} of {t['releases']}" for name, t in tasks.items()
                   if t["deadline_misses"]]
         if missed:

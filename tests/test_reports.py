@@ -29,6 +29,18 @@ def _run(tmp_path: Path, text: str, duration_s: float) -> Path:
     return run_dir
 
 
+def _reports_at_the_end(scenario: dict, run_dir: Path, duration_s: float) -> dict:
+    """Every role's status report at the end of an inline run, as ``axebot status`` gathers them."""
+    run = InlineRun(scenario, run_dir, duration_s)
+    try:
+        run.conductor.run(lambda: False)
+        reports = {role: p.status() for role, p in run.participants.items()}
+        reports["hub"] = run.conductor.status()
+    finally:
+        run.close()
+    return reports
+
+
 def test_a_multi_goal_pose_plot_shows_every_goal_with_its_time(tmp_path):
     run_dir = _run(tmp_path, 'include = ["point.toml"]\ndescription = "two goals"\n'
                              '[[mission]]\nat_s = 0.6\ngoal = [-1.0, 0.5, 1.0]\n', 1.0)
@@ -90,13 +102,7 @@ def test_status_text_shows_the_psoc_mode_its_stop_reason_and_each_tasks_deadline
     path.write_text('include = ["point.toml"]\n[psoc.tasks.motor]\ncost_us = 12000\n'
                     '[can.faults]\nunplug = [{node = "mbed", at_ms = 300}]\n')
     scenario = scenarios.load(path)
-    run = InlineRun(scenario, tmp_path / "run", 1.0)
-    try:
-        run.conductor.run(lambda: False)
-        reports = {role: p.status() for role, p in run.participants.items()}
-        reports["hub"] = run.conductor.status()
-    finally:
-        run.close()
+    reports = _reports_at_the_end(scenario, tmp_path / "run", 1.0)
     status = assemble_status(runs.RunInfo(tmp_path / "run", {"run_id": "r1", "scenario": scenario["name"]}),
                              set(roles.ALL), reports)
     text = format_status(status)
@@ -114,3 +120,26 @@ def test_status_text_shows_the_psoc_mode_its_stop_reason_and_each_tasks_deadline
     # each CAN ID under its DBC name, as cantools and the DBC call it
     assert re.search(r"^    0x200  OdometryPose +\d+ frames", text, re.MULTILINE), text
     assert re.search(r"^    0x010  MbedHeartbeat +\d+ frames", text, re.MULTILINE), text
+
+
+def test_the_status_worst_is_the_firmwares_clock_and_the_summarys_the_traces_response(tmp_path):
+    """Two worst times of one run, named apart: ``axebot status`` shows the firmware's JobClock
+    (from the timer ISR for kinematic and motor, from the task's first run after its wake-up
+    for the delay-released ones), the summary the kernel trace's release-to-end response."""
+    scenario = scenarios.load("point")
+    reports = _reports_at_the_end(scenario, tmp_path / "run", 1.0)
+    own = reports["psoc"]["tasks"]
+    summary = summarise(tmp_path / "run", plot=False)
+    traced = {name: t["response_us"]["max"] for name, t in summary["tasks"].items()}
+    for name in ("kinematic", "motor"):                     # both clocks start at the ISR's release
+        assert own[name]["max_response_us"] == traced[name]
+    for name in ("compass", "accelerometer", "uart"):       # the firmware's clock misses the ready wait
+        assert own[name]["max_response_us"] < traced[name]
+    status = assemble_status(runs.RunInfo(tmp_path / "run", {"run_id": "r1", "scenario": scenario["name"]}),
+                             set(roles.ALL), reports)
+    text = format_status(status)
+    assert "  task           releases  worst (firmware)  deadline misses  lost releases" in text
+    row = next(line for line in text.splitlines() if line.startswith("  accelerometer "))
+    assert row.split()[2:4] == [f"{own['accelerometer']['max_response_us'] / 1000:.2f}", "ms"]
+    assert "(firmware)     the PSoC's own clock" in text
+    assert "task           releases  worst response  RTA bound" in summary["text"]
