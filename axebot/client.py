@@ -186,7 +186,10 @@ def format_status(status: dict[str, Any]) -> str:
                          f", worst response {entry.get('max_response_us', 0):.0f} us")
         for node, entry in sorted((can.get("nodes") or {}).items()):
             if node != "tools":
-                lines.append(f"    {node:<11} {entry['state']}, TEC {entry['tec']}, REC {entry['rec']}")
+                counters = f"{entry['state']}, TEC {entry['tec']}, REC {entry['rec']}"
+                # an unplugged controller (a fault, or its node's process dead) keeps its last counters
+                lines.append(f"    {node:<11} " + (counters if entry.get("plugged", True)
+                                                   else f"unplugged (off the bus; last {counters})"))
     lines += _psoc_lines(status["nodes"].get(fleet.role("psoc", status.get("robot", 1)), {}))
     for entry in status.get("robots", []):
         lines.append(f"  robot {entry['robot']:<7} {_fmt_pose(entry['ground_truth'])}  mode {entry.get('mode') or '?'}"

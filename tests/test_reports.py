@@ -120,6 +120,10 @@ def test_status_text_shows_the_psoc_mode_its_stop_reason_and_each_tasks_deadline
     # each CAN ID under its DBC name, as cantools and the DBC call it
     assert re.search(r"^    0x200  OdometryPose +\d+ frames", text, re.MULTILINE), text
     assert re.search(r"^    0x010  MbedHeartbeat +\d+ frames", text, re.MULTILINE), text
+    # the unplugged mbed says so (the JSON's plugged: false); the PSoC, alone, goes error-passive
+    assert reports["hub"]["can"]["nodes"]["mbed"]["plugged"] is False
+    assert "    mbed        unplugged (off the bus; last error-active, TEC 0, REC 0)" in text.splitlines()
+    assert "    psoc        error-passive, TEC 128, REC 0" in text.splitlines()
 
 
 def test_the_status_worst_is_the_firmwares_clock_and_the_summarys_the_traces_response(tmp_path):
