@@ -85,3 +85,6 @@ def test_the_notebook_runs_top_to_bottom(tmp_path):
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("final error" in o.get("text", "") for o in outputs)
+    # the path plot is in the notebook, as an image, not left in a backend that draws nowhere
+    plot_cell = next(cell for cell in nb.cells if "ground truth path" in cell.source)
+    assert any("image/png" in o.get("data", {}) for o in plot_cell.outputs), plot_cell.outputs
