@@ -169,6 +169,22 @@ IDLE_EVENTS = [
 ]
 
 
+def test_a_strict_vcd_reader_sees_each_tasks_state_as_its_freertos_code(tmp_path):
+    """vcdvcd keeps to IEEE 1364 and skips the string ``state``; ``state_code`` carries the
+    same states as eTaskState numbers, at the same instants."""
+    import vcdvcd
+    from nodes.rtos.export_vcd import NO_STATE_CODE, STATE_CODES, write_vcd
+
+    write_vcd(tmp_path / "t.vcd", HEADER, EVENTS)
+    vcd = vcdvcd.VCDVCD(str(tmp_path / "t.vcd"))
+    assert vcd["tasks.lo.state"].tv == []                  # what a strict reader makes of a string
+    for task, intervals in state_intervals(HEADER, EVENTS).items():
+        assert [(t, int(v, 2)) for t, v in vcd[f"tasks.{task}.state_code"].tv] == [
+            (start, STATE_CODES[state]) for start, _, state in intervals]
+    assert STATE_CODES == {"running": 0, "ready": 1, "blocked": 2, "suspended": 3, "deleted": 4}
+    assert NO_STATE_CODE == 5 and "$var integer 3" in (tmp_path / "t.vcd").read_text()
+
+
 def test_vcd_idle_running_follows_the_idle_task():
     """The idle task's wire is 1 exactly while it has the CPU: off under an ISR and while
     a task runs, so the running wires of all tasks and ISRs tile the trace."""
@@ -200,4 +216,14 @@ def test_the_shipped_gtkw_opens_a_firmware_trace_with_every_name_and_the_tasks_g
     tasks = ["kinematic", "motor", "distance", "compass", "accelerometer", "uart", "idle"]
     groups = [line[1:] for line in written.splitlines() if line.startswith("-")]
     assert groups[:2] == ["tasks", "kinematic"] and all(t in groups for t in tasks)
+    # each task's group opens closed (GTKWave's TR_CLOSED on its begin, TR_COLLAPSED too on its end)
+    lines = written.splitlines()
+    flags: dict[str, list[str]] = {}       # a group's name: the flag lines before its begin and its end
+    for before, line in zip(lines, lines[1:]):
+        if line.startswith("-"):
+            flags.setdefault(line[1:], []).append(before)
+    assert all(flags[t] == ["@c00200", "@1401200"] for t in tasks), flags
+    assert flags["tasks"] == ["@800200", "@1000200"]
+    # 200 pixels show 2**26 ns (67 ms): about 130 ms in a 400-pixel wave pane
+    assert lines[1].startswith("*-26.000000 ")
     assert len(changes["tasks.idle.running"]) > 10        # idle runs between the firmware's jobs

@@ -4,6 +4,10 @@ Timescale 1 ns, so every trace timestamp is exact. Variables (reference
 ``rtos.md`` §4.1):
 
 - ``tasks.<task>.state``: string (GTKWave extension) running/ready/blocked/suspended;
+- ``tasks.<task>.state_code``: the same state as a 3-bit integer, for readers that keep
+  to IEEE 1364 and skip string variables: FreeRTOS's ``eTaskState`` numbering
+  (:data:`STATE_CODES`: 0 running, 1 ready, 2 blocked, 3 suspended, 4 deleted), 5
+  (``eInvalid``) before the task's first state;
 - ``tasks.<task>.running``: wire, 1 while the task actually executes (an ISR on
   top of it clears it; the intervals of :func:`analysis.execution_intervals`, and
   for the idle task of :func:`analysis.idle_intervals`);
@@ -29,6 +33,11 @@ from nodes.rtos.analysis import (execution_intervals, idle_intervals, isr_names,
 from nodes.rtos.trace import TraceEvent
 
 
+# eTaskState of FreeRTOS's task.h (what eTaskGetState returns), eInvalid before any state
+STATE_CODES = {"running": 0, "ready": 1, "blocked": 2, "suspended": 3, "deleted": 4}
+NO_STATE_CODE = 5
+
+
 def _ident(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]", "_", name) or "_"
 
@@ -50,8 +59,10 @@ def write_vcd_stream(out: TextIO, header: dict[str, Any], events: list[TraceEven
     executed = {**execution_intervals(header, events, end), **idle_intervals(events, end)}
     for task in task_names(header, events):
         state_var = declare(f"tasks.{_ident(task)}", "state", "string", None, "")
+        code_var = declare(f"tasks.{_ident(task)}", "state_code", "integer", 3, NO_STATE_CODE)
         for start, _stop, state in state_intervals(header, events, end).get(task, []):
             changes.append((start, state_var, state))
+            changes.append((start, code_var, STATE_CODES[state]))
         _add_pulses(changes, declare(f"tasks.{_ident(task)}", "running", "wire", 1, 0), executed.get(task, []))
     for isr in isr_names(events):
         _add_pulses(changes, declare(f"isrs.{_ident(isr)}", "active", "wire", 1, 0), _isr_active(events, isr, end))
@@ -111,15 +122,16 @@ def write_vcd(path: str | Path, header: dict[str, Any], events: list[TraceEvent]
         write_vcd_stream(out, header, events)
 
 
-# GTKWave's zoom is a power of two of the time per pixel: -17 shows about 130 ms of a
-# 1 ns timescale across a 1000-pixel pane, one T_C cycle of the kinematic task and more
-GTKW_ZOOM = -17.0
+# GTKWave's zoom z: 200 pixels of the wave pane show 2**-z timescale units (calczoom in
+# its wavewindow.c, zoombase 2). -26 is 2**26 ns = 67 ms per 200 pixels, about 130 ms in
+# a 400-pixel pane: more than one T_C cycle of the kinematic task
+GTKW_ZOOM = -26.0
 
 
 def write_gtkw_stream(out: TextIO, header: dict[str, Any], events: list[TraceEvent]) -> None:
     """A GTKWave save file for the VCD of ``(header, events)``: every variable under its
-    full name, one group per task (running above state, tasks in priority order as the
-    header lists them, idle last), then the ISRs and the pins.
+    full name, one group per task, closed (running above state and state_code, tasks in
+    priority order as the header lists them, idle last), then the ISRs and the pins.
 
     No ``[dumpfile]``: the file opens any run's trace (``gtkwave psoc_trace.vcd
     psoc_trace.gtkw``), and a pure function keeps it byte-identical for one task set.
@@ -133,9 +145,10 @@ def write_gtkw_stream(out: TextIO, header: dict[str, Any], events: list[TraceEve
     save.treeopen("tasks")
     with save.group("tasks"):
         for task in task_names(header, events):
-            with save.group(task):
+            with save.group(task, closed=True):
                 save.trace(f"tasks.{_ident(task)}.running", datafmt="bin")
                 save.trace(f"tasks.{_ident(task)}.state", datafmt="ascii")
+                save.trace(f"tasks.{_ident(task)}.state_code", datafmt="dec")
     isrs = isr_names(events)
     if isrs:
         with save.group("isrs"):
