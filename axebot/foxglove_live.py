@@ -1,8 +1,9 @@
 """``axebot up --foxglove [PORT]``: the run live in Foxglove or Lichtblick.
 
-A Foxglove WebSocket server (``foxglove-sdk``'s, https://docs.foxglove.dev/docs/sdk) on
-127.0.0.1 only, in the launcher's process, fed by :class:`axebot.foxglove_stream.RunStream`
-from the run's files as they grow: the same channels and the same message bytes that
+A Foxglove WebSocket server (``foxglove-sdk``'s, https://docs.foxglove.dev/docs/sdk, behind
+the front of ``axebot/foxglove_front.py``, which lets in clients that offer the protocol's
+old name too) on 127.0.0.1 only, in the launcher's process, fed by
+:class:`axebot.foxglove_stream.RunStream` from the run's files as they grow: the same channels and the same message bytes that
 ``run.mcap`` holds at the end, about 100 ms of virtual time behind the network (the
 files are flushed every 100 ms of virtual time). It reads files and never joins the
 run's Zenoh session, so it can neither slow the time protocol nor need a grant in the
@@ -22,6 +23,8 @@ import threading
 import warnings
 from pathlib import Path
 from typing import Any, Callable
+
+from axebot.foxglove_front import SubprotocolFront
 
 DEFAULT_PORT = 8765           # the port Foxglove's "Open connection" dialog suggests
 HOST = "127.0.0.1"
@@ -54,15 +57,21 @@ class LiveServer:
         self._last: dict[str, Any] = {}
         self._resend: set[str] = set()
         self._lock = threading.Lock()
+        from network.errors import UserError
         try:
+            # the SDK's own server, on a free loopback port behind the front (axebot/foxglove_front.py)
             self._server = foxglove.start_server(
-                name=f"axebot {Path(run_dir).name}", host=HOST, port=port, context=self._context,
+                name=f"axebot {Path(run_dir).name}", host=HOST, port=0, context=self._context,
                 capabilities=[Capability.Time], server_listener=_listener(self._on_subscribe),
                 session_id=Path(run_dir).name)
-        except RuntimeError as err:      # the SDK's FoxgloveError, e.g. a port in use
-            from network.errors import UserError
+        except RuntimeError as err:      # the SDK's FoxgloveError
             raise UserError(f"--foxglove {port}: cannot serve on {HOST}:{port} ({err})") from None
-        self.port = self._server.port
+        try:
+            self._front = SubprotocolFront(HOST, port, self._server.port)
+        except OSError as err:           # e.g. a port in use
+            self._server.stop()
+            raise UserError(f"--foxglove {port}: cannot serve on {HOST}:{port} ({err.strerror or err})") from None
+        self.port = self._front.port
         self.url = f"ws://{HOST}:{self.port}"
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._pump, name="foxglove-live", daemon=True)
@@ -107,6 +116,7 @@ class LiveServer:
         self._stop.set()
         self._thread.join()
         self._server.stop()
+        self._front.close()
 
     def __enter__(self) -> "LiveServer":
         return self

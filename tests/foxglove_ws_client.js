@@ -17,9 +17,10 @@ const descriptor = require("protobufjs/ext/descriptor");
 const [url, topic] = process.argv.slice(2);
 const say = (obj) => process.stdout.write(JSON.stringify(obj) + "\n");
 
-// foxglove-sdk's server speaks "foxglove.sdk.v1", the same protocol as the client's
-// "foxglove.websocket.v1" under a new name (foxglove/ws-protocol#916 leaves the choice to the socket)
-const client = new FoxgloveClient({ ws: new WebSocket(url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
+// the client's own subprotocol, "foxglove.websocket.v1", as a user of the package offers it:
+// axebot's front (axebot/foxglove_front.py) hands it to foxglove-sdk's server as "foxglove.sdk.v1",
+// the same protocol under its new name
+const client = new FoxgloveClient({ ws: new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]) });
 const decoders = new Map();
 
 client.on("advertise", (channels) => {

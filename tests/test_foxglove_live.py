@@ -166,3 +166,64 @@ def test_a_fleet_robots_goal_and_circle_are_resent_to_a_late_subscriber_as_robot
     assert all(latched(t) for t in ("/goal", "/reference/path", "/scene/arena", "/robot2/goal",
                                     "/robot8/reference/path"))
     assert not any(latched(t) for t in ("/tf", "/robot2/tf", "/robot2", "/robotx/goal", "/robot2/goal/x"))
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> Path:
+    from axebot import Simulation, load_scenario
+    run_dir = tmp_path_factory.mktemp("foxglove") / "run"
+    with Simulation(load_scenario("idle", run={"duration_s": 0.2}), run_dir) as sim:
+        sim.run()
+    return run_dir
+
+
+def handshake(port: int, *protocol_headers: str) -> bytes:
+    """A raw WebSocket upgrade request; the server's answer: a refusal up to its close, a
+    switch up to the end of its head."""
+    request = ("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+               + "".join(f"Sec-WebSocket-Protocol: {h}\r\n" for h in protocol_headers) + "\r\n")
+    with socket.create_connection(("127.0.0.1", port), timeout=EVENT_TIMEOUT_S) as sock:
+        sock.sendall(request.encode())
+        answer = b""
+        while chunk := sock.recv(4096):
+            answer += chunk
+            if answer.startswith(b"HTTP/1.1 101") and b"\r\n\r\n" in answer:
+                break                         # switched: the connection stays open
+    return answer
+
+
+@pytest.mark.parametrize("offered", [["foxglove.websocket.v1"], ["foxglove.sdk.v1"],
+                                     ["foxglove.sdk.v1", "foxglove.websocket.v1"]])
+def test_the_foxglove_server_takes_either_name_of_the_protocol(finished_run, offered):
+    """foxglove-sdk's server knows only foxglove.sdk.v1; @foxglove/ws-protocol's client and
+    older apps offer foxglove.websocket.v1, the same protocol: both get the server's info."""
+    import websocket
+
+    from axebot.foxglove_live import LiveServer
+    with LiveServer(finished_run, 0) as server:
+        ws = websocket.create_connection(server.url, subprotocols=offered, timeout=EVENT_TIMEOUT_S)
+        try:
+            assert ws.getsubprotocol() == ("foxglove.sdk.v1" if "foxglove.sdk.v1" in offered else offered[0])
+            info = json.loads(ws.recv())
+            assert info["op"] == "serverInfo" and info["name"] == f"axebot {finished_run.name}"
+            assert "time" in info["capabilities"]
+        finally:
+            ws.close()
+        port = server.port
+    assert port_free(port)
+
+
+def test_a_handshake_without_the_protocol_is_refused_with_a_reason(finished_run):
+    from axebot.foxglove_live import LiveServer
+    with LiveServer(finished_run, 0) as server:
+        bare = handshake(server.port)
+        other = handshake(server.port, "foo.v2, bar")
+        served = handshake(server.port, "foxglove.websocket.v1")
+    for answer, offered in ((bare, "no subprotocol"), (other, "foo.v2, bar")):
+        head, body = answer.split(b"\r\n\r\n", 1)
+        assert head.startswith(b"HTTP/1.1 400 ") and b"Connection: close" in head
+        assert f"offered {offered}.".encode() in body
+        assert b"foxglove.sdk.v1" in body and b"foxglove.websocket.v1" in body
+    assert served.startswith(b"HTTP/1.1 101 ") and b"\r\nsec-websocket-protocol: foxglove.websocket.v1\r\n" in \
+        served.lower()
