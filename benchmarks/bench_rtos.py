@@ -6,7 +6,12 @@ P3 released every 50 ms by a timer ISR through a binary semaphore, motor P2 ever
 run by the kernel alone, with its documented execution costs; once with the kernel's
 own overheads as documented there and once with them set to zero.
 
-Run: .venv/bin/python benchmarks/bench_rtos.py [--seconds 60] [--repeat 5]
+Run: .venv/bin/python benchmarks/bench_rtos.py [--seconds 60] [--repeat 5] [--fail-above CPU_S]
+
+``--fail-above CPU_S`` exits 1 when the best CPU time of a profile is above CPU_S: the
+guard against a quadratic path in the kernel (60 virtual s take 0.14-0.22 s of CPU,
+docs/performance.md), kept here and not in the unit suite, where a loaded machine's
+CPU figures are no verdict on the code.
 
 Wall time is what a user waits; CPU time (process_time) is the figure to
 compare across runs on the shared machine.
@@ -55,7 +60,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=int, default=60, help="virtual seconds per run")
     ap.add_argument("--repeat", type=int, default=3, help="runs per profile (best is kept)")
+    ap.add_argument("--fail-above", type=float, default=None, metavar="CPU_S",
+                    help="exit 1 if a profile's best CPU time is above CPU_S seconds")
     args = ap.parse_args()
+    slow = []
     print(f"| profile | virtual s | wall s (best of {args.repeat}) | CPU s (best) "
           "| real-time factor (wall) | trace events | kernel events/s (wall) |")
     print("|---|---|---|---|---|---|---|")
@@ -66,6 +74,10 @@ def main() -> None:
         events = runs[0][2]
         print(f"| {label} | {args.seconds} | {wall:.3f} | {cpu:.3f} | {args.seconds / wall:.0f}x "
               f"| {events} | {events / wall:,.0f} |")
+        if args.fail_above is not None and cpu > args.fail_above:
+            slow.append(f"{label}: {cpu:.2f} s of CPU for {args.seconds} virtual s (limit {args.fail_above:g} s)")
+    if slow:
+        sys.exit("bench_rtos: " + "; ".join(slow))
 
 
 if __name__ == "__main__":

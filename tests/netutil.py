@@ -44,6 +44,43 @@ def port_free(port: int) -> bool:
     return True
 
 
+TCP_LISTEN = "0A"      # the state column of /proc/net/tcp (include/net/tcp_states.h)
+
+
+def _proc_net_address(hex_address: str, family: int) -> str:
+    """``0100007F:1F90`` (/proc/net/tcp's host-order hex) as ``127.0.0.1:8080``."""
+    host, port = hex_address.split(":")
+    raw = bytes.fromhex(host)
+    # each 32-bit word of the address is in the host's byte order
+    raw = b"".join(raw[i:i + 4][::-1] if sys.byteorder == "little" else raw[i:i + 4] for i in range(0, len(raw), 4))
+    return f"{socket.inet_ntop(family, raw)}:{int(port, 16)}"
+
+
+def sockets_of(pids: set[int]) -> list[tuple[str, str, str]]:
+    """Every TCP and UDP socket the processes ``pids`` hold, as ``(protocol, local address,
+    TCP state)``: their fds' socket inodes matched against /proc/net/{tcp,tcp6,udp,udp6} of
+    this process's network namespace, as ``ss -tuanp`` does, with nothing but /proc (no
+    iproute2 needed)."""
+    inodes = set()
+    for pid in pids:
+        fd_dir = Path(f"/proc/{pid}/fd")
+        for fd in fd_dir.iterdir():
+            try:
+                target = os.readlink(fd)
+            except OSError:            # closed meanwhile
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[len("socket:["):-1])
+    found = []
+    for proto, family in (("tcp", socket.AF_INET), ("tcp6", socket.AF_INET6),
+                          ("udp", socket.AF_INET), ("udp6", socket.AF_INET6)):
+        for line in Path(f"/proc/net/{proto}").read_text().splitlines()[1:]:    # this network namespace
+            fields = line.split()
+            if fields[9] in inodes:
+                found.append((proto, _proc_net_address(fields[1], family), fields[3]))
+    return found
+
+
 def wait_for(predicate, timeout: float, step: float = 0.05) -> bool:
     """Poll ``predicate`` until it holds or ``timeout`` s of wall time pass (a bound, not a wait)."""
     deadline = time.monotonic() + timeout

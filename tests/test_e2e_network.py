@@ -19,7 +19,7 @@ from network.can import codec
 from nodes.psoc import TRACE_FILE
 from nodes.rtos.trace import read_trace
 from tests.figures import colour_mask, counts
-from tests.netutil import LiveRun, axebot, pid_alive, port_free, running, wait_for
+from tests.netutil import TCP_LISTEN, LiveRun, axebot, pid_alive, port_free, running, sockets_of, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -56,15 +56,13 @@ def test_zenoh_sessions_are_loopback_only_without_scouting(live):
         else:
             assert cfg["mode"] == "client" and cfg["listen/endpoints"] == []
             assert cfg["connect/endpoints"] == [router]
-    # and what the kernel says: every socket our processes listen on is bound to 127.0.0.1
-    pids = set(info["pids"].values())
-    listening = subprocess.run(["ss", "-Hlntup"], capture_output=True, text=True).stdout.splitlines()
-    ours = [line for line in listening if any(f"pid={pid}," in line for pid in pids)]
-    assert ours, "the hub must listen somewhere"
-    for line in ours:
-        local = line.split()[4]
-        assert local.startswith("127.0.0.1:"), line
-    assert not [line for line in ours if line.startswith("udp")], "no UDP (multicast scouting) sockets"
+    # and what the kernel says (/proc, as ss reads it): every socket our processes listen on
+    # is bound to 127.0.0.1, and they hold no UDP socket at all (no multicast scouting)
+    ours = sockets_of(set(info["pids"].values()))
+    listening = [(proto, local) for proto, local, state in ours if proto.startswith("tcp") and state == TCP_LISTEN]
+    assert listening, "the hub must listen somewhere"
+    assert all(local.startswith("127.0.0.1:") for _, local in listening), listening
+    assert not [s for s in ours if s[0].startswith("udp")], "no UDP (multicast scouting) sockets"
 
 
 @pytest.mark.parametrize("args, message", [

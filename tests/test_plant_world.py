@@ -68,9 +68,9 @@ def test_robot_one_keeps_the_run_seed_and_the_others_get_their_own():
     assert seeds == [robot_seed(5, k) for k in range(1, 9)]
 
 
-def test_the_same_seed_and_inputs_give_the_same_world():
-    def run():
-        world = World.from_scenario(scenario(3, [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, math.pi]]), seed=9)
+def test_the_same_seed_and_inputs_give_the_same_world_and_another_seed_another():
+    def run(seed):
+        world = World.from_scenario(scenario(3, [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, math.pi]]), seed=seed)
         for k, plant in enumerate(world.robots):
             drive_along_body_x(plant, 0.5 + 0.2 * k)
         for t in range(50, 2001, 50):
@@ -78,7 +78,11 @@ def test_the_same_seed_and_inputs_give_the_same_world():
             for k in (1, 2, 3):
                 world.gp2d02_latch(k, t % 8, t * MS)
         return [snapshot(p) for p in world.robots], world.robot_contacts
-    assert run() == run()
+    first = run(9)
+    assert run(9) == first
+    # the control: the seed reaches the world (its sensor and motor noise), so equal runs mean something
+    other = run(10)
+    assert all(a != b for a, b in zip(other[0], first[0]))        # every robot's own noise moved
 
 
 def test_the_world_places_every_robot_at_its_start_pose():

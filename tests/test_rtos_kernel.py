@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import inspect
-import time
 from pathlib import Path
 
 import pytest
@@ -538,16 +537,6 @@ def test_determinism_same_trace_bytes(tmp_path):
         header, events = read_trace(path)
         assert events == k.trace and header["kernel"]["tick_hz"] == 1000
     assert digests[0] == digests[1]
-
-
-def test_one_virtual_minute_of_table2_runs_in_well_under_a_second_of_cpu():
-    k = table2_kernel(context_switch_ns=0, tick_isr_ns=0, isr_entry_ns=0, isr_exit_ns=0)
-    t0 = time.process_time()
-    k.run_until(60_000 * MS)
-    spent = time.process_time() - t0
-    # 0.16-0.36 s measured (docs/performance.md); the wide margin is for the
-    # shared 2-core machine under load; a quadratic path would blow it.
-    assert spent < 5.0, f"60 virtual s took {spent:.2f} s of CPU"
 
 
 # -------------------------------------------------------------- properties
