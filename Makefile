@@ -1,6 +1,7 @@
 # Two commands do everything on a fresh machine with Python 3.11+ and make:
 #   make demo   - the demo network on the built-in point-stabilisation scenario
 #   make test   - the whole test suite
+#   make check  - the fast lane: the suite without the tests marked slow
 #   make demo-hosts - the demo on five separate network stacks (Linux namespaces, as root)
 PYTHON ?= python3
 VENV := .venv
@@ -41,6 +42,10 @@ demo-hosts: $(RUNTIME)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# the fast lane: everything but the tests marked slow (cross-process or long; tests/conftest.py)
+check: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
 
 # The wheel is the product: built, installed into a fresh venv, and run from outside the
 # source tree, so only what the wheel ships (code, scenarios, DBC) is there.

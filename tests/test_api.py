@@ -59,6 +59,7 @@ def test_between_runs_every_model_holds_at_the_instant_asked(tmp_path):
         assert status["ground_truth"]["x_m"] > 0.05
 
 
+@pytest.mark.slow
 def test_commands_and_faults_enter_at_the_held_instant_and_replay_exactly(tmp_path):
     sc = load_scenario("idle", run={"duration_s": 4.0})
     with Simulation(sc, tmp_path / "orig") as sim:

@@ -199,6 +199,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("inherited", ["default", "ignored"])
 def test_stock_can_logger_subprocess_via_plugin(server, tmp_path, inherited):
     """`python -m can.logger -i axebot` with no channel: the newest live run under ./runs.

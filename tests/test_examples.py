@@ -28,6 +28,7 @@ def run_script(code: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_the_readme_python_examples_do_what_their_comments_say(tmp_path):
     """The first drives to a second goal and reaches it; the second unplugs the mbed and the
     PSoC's CAN watchdog stops the robot. Each block runs as a user would paste it."""

@@ -14,9 +14,9 @@ from nodes.psoc import TRACE_FILE
 from nodes.rtos.trace import read_trace
 from tests.figures import colour_mask, counts
 from tests.netutil import axebot, running, wait_for
+from tests.conftest import MS
 
 pytestmark = pytest.mark.slow
-MS = 1_000_000
 
 
 def _up_json(tmp_path, scenario: str, duration: str) -> dict:

@@ -17,8 +17,10 @@ from network.can import codec
 from network.errors import ConfigError
 from axebot.inline import InlineRun
 from nodes.psoc.config import load_psoc_config
+from tests.conftest import MS
 
-MS = 1_000_000
+pytestmark = pytest.mark.slow      # many inline runs, about 100 s in all (tests/conftest.py)
+
 WHEELS = ("wheel1_radps", "wheel2_radps", "wheel3_radps")
 
 

@@ -22,6 +22,8 @@ from network.errors import UserError
 from plant.participant import FLEET_FILE
 from tests.figures import colour_mask, counts
 
+pytestmark = pytest.mark.slow      # tens of seconds of inline swaps (tests/conftest.py)
+
 GOAL_M = 0.05
 ROBOT_FILES = ("ground_truth.csv", "telemetry.csv", "can.log", "psoc_trace.msgpack", "uart.log")
 

@@ -10,6 +10,8 @@ import pytest
 
 from netutil import LiveRun, axebot
 
+pytestmark = pytest.mark.slow      # every robot's nodes as processes
+
 ROBOT_FILES = ("ground_truth.csv", "telemetry.csv", "can.log", "psoc_trace.msgpack", "uart.log")
 
 

@@ -23,6 +23,7 @@ def _check(result: fc.Result) -> None:
     assert not result.failures, "\n\n".join(result.failures[:5])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target", sorted(IN_PROCESS))
 def test_in_process_target(target, tmp_path):
     run = getattr(fc, f"{target}_target")

@@ -10,8 +10,8 @@ from plant.arena import Arena
 from plant.contact import resolve_wall_contacts
 from plant.model import Plant
 from plant.params import base_section, with_values
+from tests.conftest import MS
 
-MS = 1_000_000
 WALL_X = 3.0                      # the east wall of the base arena (network/scenarios/base/plant.toml)
 
 

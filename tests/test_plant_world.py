@@ -17,8 +17,8 @@ from plant.noise import robot_seed
 from plant.params import base_section, read
 from plant.participant import TRUTH_COLUMNS, PlantNode
 from plant.world import World
+from tests.conftest import MS
 
-MS = 1_000_000
 PARAMS = read(base_section())
 R = PARAMS.body.rim_radius
 ARENA = PARAMS.arena

@@ -15,8 +15,7 @@ from nodes.psoc.peripherals.adc import SarAdc
 from nodes.psoc.peripherals.i2c import ACK, NACK, I2cMaster
 from nodes.psoc.peripherals.uart import Uart
 from nodes.psoc.tasks.uart_supervision import telemetry_line
-
-MS = 1_000_000
+from tests.conftest import MS
 
 
 class Clock:

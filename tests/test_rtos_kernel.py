@@ -24,6 +24,7 @@ from nodes.rtos.kernel import _FOREVER_NS
 from nodes.rtos.trace import read_trace, write_trace
 
 from nodes.rtos.taskset import build_kernel, load_taskset
+from tests.conftest import MS
 
 TABLE2 = SCENARIO_DIR / "table2.toml"
 
@@ -32,8 +33,6 @@ def table2_kernel(**kernel: int) -> Kernel:
     """The shipped Table 2 task set, with its [kernel] table overridden by ``kernel``."""
     taskset = load_taskset(TABLE2)
     return build_kernel(dataclasses.replace(taskset, kernel={**taskset.kernel, **kernel}))
-
-MS = 1_000_000
 
 
 def parked():

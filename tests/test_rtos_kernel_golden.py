@@ -24,8 +24,8 @@ from nodes.rtos import (
     take, timer_change_period, timer_reset_from_isr, timer_start, timer_stop, unlock, wait_bits,
 )
 from nodes.rtos.trace import TraceEvent
+from tests.conftest import MS
 
-MS = 1_000_000
 STATES = {"running", "ready", "blocked", "suspended", "deleted"}
 SCENARIOS = {}
 

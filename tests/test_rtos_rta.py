@@ -1,8 +1,8 @@
 """Response-time analysis on hand-computed examples (nodes/rtos/rta.py)."""
 
 from nodes.rtos.rta import Interferer, RtaTask, pip_blocking_ns, response_times
+from tests.conftest import MS
 
-MS = 1_000_000
 US = 1_000
 
 

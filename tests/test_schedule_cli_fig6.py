@@ -18,10 +18,10 @@ from nodes.rtos.taskset import load_taskset, run_taskset
 from pathlib import Path
 
 from tests.figures import colour_mask, counts
+from tests.conftest import MS
 
 TABLE2 = SCENARIO_DIR / "table2.toml"
 
-MS = 1_000_000
 T_C, T_M = 50 * MS, 10 * MS
 DURATION = 1000 * MS
 

@@ -11,8 +11,7 @@ from nodes.rtos.analysis import analyse
 from nodes.rtos.api_costs import reference_costs_ns
 from axebot.schedule import schedule_report
 from nodes.rtos.taskset import analyse_taskset, load_taskset, parse_taskset, run_taskset, trace_header
-
-MS = 1_000_000
+from tests.conftest import MS
 
 
 def test_producer_consumer_through_a_semaphore():

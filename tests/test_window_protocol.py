@@ -23,8 +23,8 @@ from network.host import InlineTransport
 from network.participant import Participant
 from network.media import Media
 from network.window import CAN, ETH, NEVER_NS, SIGNAL, Envelope, Step
+from tests.conftest import MS
 
-MS = 1_000_000
 NEIGHBOURS = {"psoc": [("mbed", CAN)], "mbed": [("psoc", CAN), ("netpc", ETH)], "netpc": [("mbed", ETH)]}
 SCENARIO = {"can": {}, "ethernet": {"latency_us": 50}}
 
