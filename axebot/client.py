@@ -215,9 +215,17 @@ def format_status(status: dict[str, Any]) -> str:
                          f", worst response {entry.get('max_response_us', 0):.0f} us")
         for node, entry in sorted((can.get("nodes") or {}).items()):
             if node != "tools":
-                lines.append(f"    {node:<11} {entry['state']}, TEC {entry['tec']}, REC {entry['rec']}")
+                counters = f"{entry['state']}, TEC {entry['tec']}, REC {entry['rec']}"
+                # an unplugged controller (a fault, or its node's process dead) keeps its last counters
+                lines.append(f"    {node:<11} " + (counters if entry.get("plugged", True)
+                                                   else f"unplugged (off the bus; last {counters})"))
+    noted = False
     for role, report in status["nodes"].items():
-        lines += _kernel_lines(role, report)
+        kernel = _kernel_lines(role, report)
+        if kernel and not noted:           # the note says what the column measures, once
+            kernel += [f"  {line}" for line in FIRMWARE_CLOCK_NOTE]
+            noted = True
+        lines += kernel
         if isinstance(report.get("summary"), str):
             lines.append(f"  {role:<13} {report['summary']}")
     for entry in status.get("robots", []):
@@ -252,26 +260,34 @@ def dbc_frame_names(run_dir: str) -> dict[int, str]:
     return names
 
 
+# What "worst (firmware)" measures, under the table: not the summary's "worst response".
+FIRMWARE_CLOCK_NOTE = (
+    "(firmware)     the board's own clock (the PSoC's TaskStats, a JobClock): from the timer ISR, or the",
+    "               task's first run after its wake-up, to the loop's end; the run summary's worst",
+    "               response is the kernel trace's, from the release, the wait in the ready list included")
+
+
 def _kernel_lines(role: str, report: dict[str, Any]) -> list[str]:
     """A firmware's mode with why it stopped, and each task's health: a deadline miss or a
     lost release is what a user of a real-time controller looks for first."""
     if "mode" not in report and not report.get("tasks"):
         return []
-    psoc = report
     lines = []
     if "mode" in report:
-        mode = psoc["mode"]
-        if psoc.get("stop_reason"):
-            mode += f" ({psoc['stop_reason']})"
+        mode = report["mode"]
+        if report.get("stop_reason"):
+            mode += f" ({report['stop_reason']})"
         lines.append(f"  {role:<13} mode {mode}")
-    if psoc.get("last_rejection"):
-        lines.append(f"  last refused  {psoc['last_rejection']}")
-    tasks = psoc.get("tasks") or {}
+    if report.get("last_rejection"):
+        lines.append(f"  last refused  {report['last_rejection']}")
+    tasks = report.get("tasks") or {}
     if tasks:
-        lines.append(f"  {role + ' task':<14} releases  worst response  deadline misses  lost releases")
+        if "mode" not in report:
+            lines.append(f"  {role:<13} tasks on its kernel")
+        lines.append("  task           releases  worst (firmware)  deadline misses  lost releases")
         for name, task in tasks.items():
             worst = f"{task['max_response_us'] / 1000:.2f} ms" if task["releases"] else "-"
-            lines.append(f"  {name:<14} {task['releases']:>8}  {worst:>14}"
+            lines.append(f"  {name:<14} {task['releases']:>8}  {worst:>16}"
                          f"  {task['deadline_misses']:>15}  {task['lost_releases']:>13}")
         missed = [f"{name} {t['deadline_misses']} of {t['releases']}" for name, t in tasks.items()
                   if t["deadline_misses"]]

@@ -1,20 +1,57 @@
-"""The examples a user starts from run as shipped: the script, the sweep and the notebook."""
+"""The examples a user starts from run as shipped: the README's code, the script, the sweep and
+the notebook."""
 
 from __future__ import annotations
 
 import csv
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
 
 
 def run_example(name, *args, cwd):
     return subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
                           cwd=cwd, timeout=600)
+
+
+def readme_python_blocks() -> list[str]:
+    return re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(), re.MULTILINE | re.DOTALL)
+
+
+def run_script(code: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+@pytest.mark.slow
+def test_the_readme_python_examples_do_what_their_comments_say(tmp_path):
+    """The first drives to a second goal and reaches it; the second unplugs the mbed and the
+    PSoC's CAN watchdog stops the robot. Each block runs as a user would paste it."""
+    reach, fault = readme_python_blocks()
+    out = run_script(reach, tmp_path)
+    assert out.returncode == 0, out.stderr
+    mode, error_m = out.stdout.split()
+    assert mode == "point" and float(error_m) < 0.01
+    assert f"# the summary, in memory, no plots drawn: {error_m} " in reach     # the number the README quotes
+    out = run_script(fault, tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "watchdog_stop - no CAN frame from the mbed for 200 ms"
+    assert f"# {out.stdout.strip()}" in fault
+    assert len(list((tmp_path / "runs").iterdir())) == 2
+
+
+def test_a_script_beside_a_checkout_folder_named_axebot_imports_the_package(tmp_path):
+    """A clone in ./axebot is a folder without ``__init__.py`` beside the script: the venv
+    ``make`` builds has the checkout on its path, so the package, not that folder, is imported."""
+    (tmp_path / "axebot").mkdir()
+    out = run_script("import axebot; from axebot import Simulation; print(Simulation.__module__)", tmp_path)
+    assert out.returncode == 0, f"{out.stderr}\n(is this a venv `make` built? it puts the checkout on the path)"
+    assert out.stdout.strip() == "axebot.api"
 
 
 @pytest.mark.slow
@@ -49,3 +86,6 @@ def test_the_notebook_runs_top_to_bottom(tmp_path):
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any("final error" in o.get("text", "") for o in outputs)
+    # the path plot is in the notebook, as an image, not left in a backend that draws nowhere
+    plot_cell = next(cell for cell in nb.cells if "ground truth path" in cell.source)
+    assert any("image/png" in o.get("data", {}) for o in plot_cell.outputs), plot_cell.outputs
