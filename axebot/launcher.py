@@ -42,6 +42,8 @@ READY_TIMEOUT_S = 60.0
 STOP_GRACE_S = 2.5
 ORDERLY_STOP_S = 2.0
 LOG_TAIL_LINES = 15
+CAN_WRITE_HELP = ("let CAN tools send frames on the bus, with the run's token (credentials/can_token, which the "
+                  "'-i axebot' interface reads); without it the bus is read-only to tools (docs/can.md)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,6 +71,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--view", nargs="?", const="", default=None, metavar="[HOST:]PORT",
                    help="serve a live web view of the run (arena, robot, rays, wheels, task timeline; click "
                         "and drag to send a goal) on 127.0.0.1 and a free port, or the port or address given")
+    p.add_argument("--can-write", action="store_true", help=CAN_WRITE_HELP)
     hosts.add_arguments(p)
     p.set_defaults(func=run)
     register_prepare(subparsers)
@@ -126,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--speed max needs --duration (or run.duration_s in the scenario)")
     if args.inline and args.vcan is not None:
         raise UserError("--vcan mirrors a live bus; an --inline run has none: leave one of them out")
+    if args.inline and args.can_write:
+        raise UserError("--can-write opens a live bus to CAN tools; an --inline run has none: leave one out")
     if args.inline and args.view is not None:
         raise UserError("--view watches a live run; an --inline run has nothing to attach to: leave one out")
     if args.view is not None:
@@ -152,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
             return run_inline_cli(run_dir, run_id, scenario, speed, duration, args.json)
         network = Processes(run_dir, run_id, scenario, speed, duration, vcan=args.vcan, listen=listen)
         network.view = args.view
+        network.can_write = args.can_write
         return network.run(json_summary=args.json)
 
 
@@ -241,6 +247,7 @@ def register_prepare(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--socketcand-port", type=int, required=True)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--robots", type=int, default=None, metavar="N", help="a fleet of N robots")
+    p.add_argument("--can-write", action="store_true", help=CAN_WRITE_HELP + "; the hub reads it from run.json")
     hosts.add_arguments(p, relay=True)
     p.set_defaults(func=run_prepare)
 
@@ -258,7 +265,7 @@ def run_prepare(args: argparse.Namespace) -> int:
                              "router": args.router, "listen": listen, "key_prefix": keys.prefix(args.run_id),
                              "scenario": scenario.get("name"), "speed": None, "duration_s": None,
                              "socketcand": {"host": "127.0.0.1", "port": args.socketcand_port, "channel": "can0"},
-                             "uart_pty": None, "robots": fleet.robot_count(scenario)})
+                             "uart_pty": None, "robots": fleet.robot_count(scenario), "can_write": args.can_write})
     print(f"prepared {run_dir} for run {args.run_id}")
     return 0
 
@@ -314,6 +321,7 @@ class Processes:
         self._signal: int | None = None
         self._wake = threading.Event()
         self.view: str | None = None          # --view: the web view's [HOST:]PORT ("" for a free port)
+        self.can_write = False                # --can-write: tools with the run's token may send frames
 
     # --- processes -------------------------------------------------------------
     def _command(self, role: str) -> list[str]:
@@ -332,6 +340,8 @@ class Processes:
                 cmd += ["--vcan", self.vcan]
             if self.hold:
                 cmd += ["--hold"]
+            if self.can_write:
+                cmd += ["--can-write"]
             for endpoint in self.listen:
                 cmd += ["--listen", endpoint]
         return cmd
@@ -432,7 +442,8 @@ class Processes:
             say(f"  logs           {self.run_dir / 'logs'}/<role>.log")
             if info.get("socketcand"):
                 sc = info["socketcand"]
-                say(f"  CAN tools      python -m can.viewer -i axebot   (socketcand {sc['host']}:{sc['port']})")
+                say(f"  CAN tools      python -m can.viewer -i axebot   (socketcand {sc['host']}:{sc['port']}, "
+                    f"{'writable with credentials/can_token' if self.can_write else 'read-only'})")
             for endpoint in self.listen:
                 say(f"  other hosts    --router {endpoint}   (with a copy of the run directory: docs/deploy.md)")
             if info.get("uart_pty"):

@@ -44,7 +44,7 @@ def main() -> int:
             results.append(run(examples, where) if name in ("cli", "scenario", "envelope", "firmware")
                            else run(examples))
             _say(results[-1], args.json)
-        with running(tmp / "run", "--scenario", "idle", "--speed", "4") as live_run:
+        with running(tmp / "run", "--scenario", "idle", "--speed", "4", "--can-write") as live_run:
             ctx = fc.LiveContext(live_run)
             try:
                 before = live_run.status()

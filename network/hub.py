@@ -29,6 +29,7 @@ from network.errors import UserError
 from network.liveliness import AliveRoles
 from network.can.recorder import BusRecorder
 from network.can.socketcand import SocketcandServer
+from network.can.tool_access import ToolGate, open_for_writing, write_requested
 from network.can.vcan_bridge import VcanBridge
 from network.conductor import Conductor, ConductorConfig, Pacer, ParticipantFailed, run_settings
 from network.inputs_log import InputsLog
@@ -119,11 +120,12 @@ class HubOptions:
     hold: bool = False                    # wait at t = 0, then where a client says
     socketcand_host: str = "127.0.0.1"    # another address only where the user named one
     attach_timeout: float = ATTACH_TIMEOUT_S
+    can_write: bool = False               # tools holding the run's token may send frames
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "HubOptions":
         return cls(args.run_dir, args.key_prefix, args.speed, args.duration, args.socketcand_port, args.vcan,
-                   args.hold, args.socketcand_host, args.attach_timeout)
+                   args.hold, args.socketcand_host, args.attach_timeout, args.can_write)
 
 
 class Hub:
@@ -139,6 +141,8 @@ class Hub:
         # what the hub opens is closed in reverse order, also when a later step fails
         self._resources = ExitStack()
         robots = range(1, self.media.robots + 1)
+        # read-only to tools unless the user opened the bus for writing (network/can/tool_access.py)
+        write_token = open_for_writing(self.run_dir, write_requested(self.run_dir, args.can_write))
         try:
             self.recorders = []
             self.socketcands = []
@@ -151,7 +155,8 @@ class Hub:
                 # a fleet's other robots' buses are on free ports the hub's status names
                 server = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port if k == 1 else 0,
                                           channel="can0", epoch_s=settings["epoch_s"],
-                                          named_by_user=args.socketcand_host != "127.0.0.1")
+                                          named_by_user=args.socketcand_host != "127.0.0.1",
+                                          write_token=write_token)
                 server.start()
                 self._resources.callback(server.close)
                 self.socketcands.append(server)
@@ -160,6 +165,7 @@ class Hub:
                 self._publish_fleet_buses()
             self.inputs = InputsLog(self.run_dir)
             self._resources.callback(self.inputs.close)
+            self.tools = ToolGate(self.media, self.inputs, writable=write_token is not None)
             self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
             if self.vcan is not None:
                 self._resources.callback(self.vcan.close)
@@ -212,9 +218,9 @@ class Hub:
         rounds, never on Zenoh's thread, at the commit horizon ``t_ns``."""
         answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
         for k, server in enumerate(self.socketcands, 1):
-            self.media.submit_tool_frames(t_ns, server.drain_tool_frames(), robot=k)
+            self.tools.admit(t_ns, server.drain_tool_frames(), robot=k)
         if self.vcan is not None:
-            self.media.submit_tool_frames(t_ns, self.vcan.drain())
+            self.tools.admit_vcan(t_ns, self.vcan.drain())
         self._admit_inputs(t_ns)
         while True:
             try:
@@ -278,6 +284,7 @@ class Hub:
             out["robots"][str(k)]["socketcand"] = {"host": server.host, "port": server.port, "channel": "can0"}
         return {**out, "robots_in_fleet": self.media.robots,
                 "socketcand": {"host": self.socketcand.host, "port": self.socketcand.port, "channel": "can0"},
+                "tool_frames": self.tools.status(self.socketcands),
                 "malformed_dones": self.transport.malformed,
                 "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
 
@@ -358,6 +365,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--listen", action="append", default=None, metavar="tls/ADDR:PORT",
                         help="also listen here for nodes on other hosts (repeatable; default: run.json's listen)")
     parser.add_argument("--vcan", default=None, help="also mirror the bus onto this SocketCAN interface")
+    parser.add_argument("--can-write", action="store_true",
+                        help="let CAN tools holding the run's token (credentials/can_token) send frames; "
+                             "default: the bus is read-only to them (also run.json's \"can_write\": true)")
     parser.add_argument("--attach-timeout", type=float, default=ATTACH_TIMEOUT_S,
                         help=f"seconds to wait for every node (default {ATTACH_TIMEOUT_S:g}; nodes started by hand "
                              "on other hosts may need longer)")

@@ -6,12 +6,16 @@ One JSON object per line, in the order they took effect::
     {"t_ns": 2500000000, "cmd": "trajectory", "trajectory": {"radius_m": 2.0, ...}}
     {"t_ns": 3000000000, "cmd": "fault", "fault": {"kind": "unplug", "node": "mbed"}}
     {"t_ns": 3500000000, "cmd": "goal", "goal": [0.0, 0.0, 0.0], "robot": 2}
+    {"t_ns": 4000000000, "cmd": "can_frame", "can_frame": {"id": 256, "extended": false, "data": "C800..."},
+     "via": "socketcand"}
 
 A fleet's robot K >= 2 is named by ``robot``; a line without it is robot 1's.
 
 A command (goal, trajectory, stop, gains) is in the form of a ``[[mission]]`` step and is
-logged once the NetPC accepted it; a CAN fault once the bus took it. The hub writes the
-file (an inline run's driver does the same): every outside input enters through it.
+logged once the NetPC accepted it; a CAN fault once the bus took it; a frame a tool sent
+(``can_frame``, through socketcand or a ``--vcan`` interface of a run opened for writing)
+once the hub admitted it onto the bus, at that instant. The hub writes the file (an inline
+run's driver does the same): every outside input enters through it.
 """
 
 from __future__ import annotations
@@ -36,6 +40,11 @@ class InputsLog:
         shown = {k: v.hex() if isinstance(v, (bytes, bytearray)) else v for k, v in params.items()}
         self._write({"t_ns": t_ns, "cmd": "fault", "fault": {"kind": kind, **shown}, **_robot(robot)})
 
+    def can_frame(self, t_ns: int, msg: Any, robot: int = 1, via: str = "socketcand") -> None:
+        frame = {"id": msg.arbitration_id, "extended": bool(msg.is_extended_id),
+                 "data": bytes(msg.data[: msg.dlc]).hex().upper()}
+        self._write({"t_ns": t_ns, "cmd": "can_frame", "can_frame": frame, "via": via, **_robot(robot)})
+
     def _write(self, line: dict[str, Any]) -> None:
         # flushed per line: a kill -9 of the hub must not lose an input already answered
         self._file.write(json.dumps(line, sort_keys=True) + "\n")
@@ -51,12 +60,15 @@ def _robot(robot: int) -> dict[str, int]:
 
 
 def as_scenario_steps(inputs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Logged inputs as ``[[mission]]`` steps and ``[can.faults] injected`` entries."""
+    """Logged inputs as ``[[mission]]`` steps and ``[can.faults] injected`` entries (a tool's
+    frame is one of kind ``tool_frame``, sent by the bus's tools node at its instant)."""
     mission, faults = [], []
     for line in inputs:
         robot = _robot(line.get("robot", 1))
         if line["cmd"] == "fault":
             faults.append({"at_ns": line["t_ns"], **line["fault"], **robot})
+        elif line["cmd"] == "can_frame":
+            faults.append({"at_ns": line["t_ns"], "kind": "tool_frame", **line["can_frame"], **robot})
         else:
             mission.append({"at_s": line["t_ns"] / 1e9, line["cmd"]: line[line["cmd"]], **robot})
     return mission, faults
@@ -75,7 +87,7 @@ def read_inputs(path: Path) -> list[dict[str, Any]]:
     return [_input_line(path, number, line) for number, line in enumerate(lines, 1) if line.strip()]
 
 
-INPUT_KINDS = ("goal", "trajectory", "stop", "gains", "fault")
+INPUT_KINDS = ("goal", "trajectory", "stop", "gains", "fault", "can_frame")
 
 
 def _input_line(path: Path, number: int, line: str) -> dict[str, Any]:
@@ -98,6 +110,9 @@ def _input_line(path: Path, number: int, line: str) -> dict[str, Any]:
         raise UserError(f"{where}: goal must be [x_m, y_m, theta_rad] (three numbers)")
     if cmd == "fault" and not (isinstance(step["fault"], dict) and isinstance(step["fault"].get("kind"), str)):
         raise UserError(f"{where}: fault must be an object with its kind and parameters")
+    if cmd == "can_frame" and not (isinstance(step["can_frame"], dict)
+                                   and set(step["can_frame"]) == {"id", "extended", "data"}):
+        raise UserError(f"{where}: can_frame must be an object with id, extended and data (hex)")
     robot = step.get("robot", 1)
     if isinstance(robot, bool) or not isinstance(robot, int) or robot < 1:
         raise UserError(f"{where}: robot must be a positive integer (a fleet's robot)")

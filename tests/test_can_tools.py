@@ -27,9 +27,13 @@ PY = sys.executable
 REPO = Path(__file__).resolve().parents[1]
 
 
+TOKEN = "test-token-1"
+
+
 @pytest.fixture
 def server():
-    srv = SocketcandServer(channel="can0").start()
+    """A bus opened for writing with TOKEN (a run started with --can-write)."""
+    srv = SocketcandServer(channel="can0", write_token=TOKEN).start()
     yield srv
     srv.close()
 
@@ -47,9 +51,12 @@ def recv_n(bus, n, timeout=3.0):
     return out
 
 
-def write_run(root: Path, run_id: str, port: int, state="running") -> Path:
+def write_run(root: Path, run_id: str, port: int, state="running", token: str | None = TOKEN) -> Path:
     run_dir = root / run_id
     run_dir.mkdir(parents=True)
+    if token is not None:
+        (run_dir / "credentials").mkdir(mode=0o700)
+        (run_dir / "credentials" / "can_token").write_text(token + "\n")
     (run_dir / "run.json").write_text(json.dumps({
         "run_id": run_id, "state": state, "launcher_pid": os.getpid(), "router": "tcp/127.0.0.1:1",
         "key_prefix": f"axebot/{run_id}", "socketcand": {"host": "127.0.0.1", "port": port, "channel": "can0"}}))
@@ -71,7 +78,8 @@ def test_refuses_non_loopback():
 
 
 def test_python_can_socketcand_client_both_ways(server):
-    bus = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=server.port)
+    # python-can's own client sends "< open CHANNEL >": a channel "can0 TOKEN" carries the token
+    bus = can.Bus(interface="socketcand", channel=f"can0 {TOKEN}", host="127.0.0.1", port=server.port)
     try:
         server.broadcast(frame(0x123, b"", 1.25))                  # sent right after the handshake
         server.broadcast(frame(0x1234567, b"\x01\x02\x03", 1.5, ext=True))

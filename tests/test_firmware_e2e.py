@@ -104,7 +104,7 @@ def test_circle_tracks_with_rms_under_3_cm_after_10_s(tmp_path):
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    with running(tmp_path_factory.mktemp("fw") / "run", "--scenario", "idle", "--speed", "4") as run:
+    with running(tmp_path_factory.mktemp("fw") / "run", "--scenario", "idle", "--speed", "4", "--can-write") as run:
         yield run
 
 

@@ -32,7 +32,8 @@ def test_in_process_target(target, tmp_path):
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    with running(tmp_path_factory.mktemp("fuzz") / "run", "--scenario", "idle", "--speed", "4") as run:
+    # opened for writing: the python-can sends must reach the nodes, which count what they drop
+    with running(tmp_path_factory.mktemp("fuzz") / "run", "--scenario", "idle", "--speed", "4", "--can-write") as run:
         ctx = fc.LiveContext(run)
         try:
             yield ctx

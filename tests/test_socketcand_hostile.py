@@ -17,11 +17,12 @@ from network.can.socketcand import SocketcandServer
 
 FRAMING = re.compile(rb"(< [\x20-\x3B\x3D\x3F-\x7E]* >)*")     # printable ASCII without '<' '>'
 TIMEOUT_S = 10.0
+TOKEN = b"hostile-test-token"
 
 
 @pytest.fixture(scope="module")
 def server():
-    srv = SocketcandServer(channel="can0").start()
+    srv = SocketcandServer(channel="can0", write_token=TOKEN.decode()).start()   # sends reach the parser
     yield srv
     srv.close()
 
@@ -47,7 +48,7 @@ def replies_to(srv, payload: bytes, rawmode: bool = False) -> bytes:
     """The server's replies to ``payload``, ended by an echo we ask for after it."""
     with connect(srv) as sock:
         if rawmode:
-            sock.sendall(b"< open can0 >< rawmode >")
+            sock.sendall(b"< open can0 " + TOKEN + b" >< rawmode >")
             read_until(sock, b"< ok >< ok >")
         sock.sendall(payload + b">< echo >")   # the '>' closes a command the payload left open
         return read_until(sock, b"< echo >")
@@ -76,7 +77,7 @@ def test_random_bytes_do_not_kill_the_endpoint(server):
 
 def test_error_replies_never_quote_the_offending_text(server):
     with connect(server) as sock:
-        sock.sendall(b"< open can0 >< rawmode >")
+        sock.sendall(b"< open can0 " + TOKEN + b" >< rawmode >")
         assert read_until(sock, b"< ok >< ok >").endswith(b"< ok >< ok >")
         sock.sendall(b"< send 800 1 00 >< send 12 2 01 >< send 7FF 1 0\xff >< sen\xe9d >< send 1_0 1 01 >< send 12 >< echo >")
         replies = read_until(sock, b"< echo >")
@@ -87,7 +88,7 @@ def test_error_replies_never_quote_the_offending_text(server):
 
 def test_valid_send_after_garbage_still_arrives(server):
     with connect(server) as sock:
-        sock.sendall(b"\xff\xfe<<<>>\x00< open can0 >< rawmode >" + b"x" * 5000 + b"< send 321 2 DE AD >< echo >")
+        sock.sendall(b"\xff\xfe<<<>>\x00< open can0 " + TOKEN + b" >< rawmode >" + b"x" * 5000 + b"< send 321 2 DE AD >< echo >")
         read_until(sock, b"< echo >")
     frames = server.drain_tool_frames()
     assert [(m.arbitration_id, bytes(m.data)) for m in frames] == [(0x321, b"\xde\xad")]
@@ -101,7 +102,7 @@ def test_an_unclosed_command_is_bounded(server):
 
 
 TOKENS = st.sampled_from([b"<", b">", b" ", b"send", b" 800 ", b" 7FF ", b"1", b"8", b"open", b"can0",
-                          b"rawmode", b"echo", b"bcmmode", b"\xff", b"\xe9", b"\x00", b"\r\n", b"\xe2\x80\xba"])
+                          b"rawmode", b"echo", b"bcmmode", TOKEN, b"\xff", b"\xe9", b"\x00", b"\r\n", b"\xe2\x80\xba"])
 PAYLOADS = st.lists(st.one_of(TOKENS, st.binary(max_size=40)), max_size=60).map(b"".join)
 
 

@@ -12,7 +12,10 @@ Scenario form (every key optional)::
     injected = [{at_ns = 1500000000, kind = "unplug", node = "mbed"}]   # any run-time kind, exact ns
 
 ``injected`` is how ``axebot replay`` gives the live faults of a run again, at the
-virtual instant the bus took them.
+virtual instant the bus took them, and the frames tools sent: an entry of kind
+``tool_frame`` (``{at_ns, kind = "tool_frame", id, extended, data = "HEX"}``, not a fault
+and not a run-time kind) is a frame the bus's ``tools`` node sends from ``at_ns``, as the
+hub submitted it when a tool sent it.
 
 Run-time kinds (``CanMedium.inject(kind, **params)``, ``axebot can fault KIND k=v``):
 ``bit_error_rate rate=R``, ``drop_acks rate=R``, ``babbling node=N id=I [dlc=D] [extended=B]``,
@@ -85,6 +88,21 @@ def validate_inject(kind: str, params: dict[str, Any]) -> dict[str, Any]:
     if kind == "babbling":
         out.update(_babble_frame(params, where))
     return out
+
+
+TOOL_FRAME = "tool_frame"
+TOOL_FRAME_KEYS = ("id", "extended", "data")
+
+
+def tool_frame(params: dict[str, Any], where: str) -> dict[str, Any]:
+    """A replayed tool frame's ``id``, ``extended`` and ``data`` (hex), checked as a babbler's are."""
+    check_keys(params, TOOL_FRAME_KEYS, where)
+    if "id" not in params:
+        raise ConfigError(f"{where}: a tool_frame needs its id")
+    data = params.get("data", "")
+    if not isinstance(data, str):
+        raise ConfigError(f"{where}.data: expected hex bytes such as 'DEADBEEF', got {data!r}")
+    return _babble_frame({**params, "dlc": len(data) // 2}, where)
 
 
 def _frame_bit(value: Any, where: str) -> int:
@@ -166,8 +184,8 @@ def schedule_from_scenario(faults: dict[str, Any] | None) -> tuple[dict[str, Any
             raise ConfigError(f"{where}.at_ns: expected a non-negative integer of virtual ns")
         kind = entry.get("kind")
         if not isinstance(kind, str):
-            raise ConfigError(f"{where}.kind: expected one of {', '.join(sorted(INJECT_KINDS))}")
-        timeline.append((at_ns, kind, validate_inject(kind, params)))
+            raise ConfigError(f"{where}.kind: expected one of {', '.join(sorted(INJECT_KINDS))} or {TOOL_FRAME}")
+        timeline.append((at_ns, kind, tool_frame(params, where) if kind == TOOL_FRAME else validate_inject(kind, params)))
     timeline.sort(key=lambda item: item[0])     # stable: ties keep file order
     return rates, timeline
 

@@ -286,6 +286,8 @@ class CanMedium:
         """A lower bound on the instant of the next frame delivery from what was submitted
         (the frame on the wire, or the next arbitration + the shortest frame), or None."""
         t_sof = self._next_sof_ns()
+        if self._timeline and (t_sof is None or self._timeline[0][0] < t_sof):
+            t_sof = max(self._timeline[0][0], self.now_ns)   # a scheduled fault or tool frame may start one
         bound = None if t_sof is None else t_sof + self.min_frame_ns
         if self._outcomes and (bound is None or self._outcomes[0][0] < bound):
             bound = self._outcomes[0][0]
@@ -344,6 +346,10 @@ class CanMedium:
         horizon = min(t_end_ns, t_sof if t_sof is not None else t_end_ns)
         if self._timeline and self._timeline[0][0] <= horizon and self._timeline[0][0] < t_end_ns:
             t, kind, params = self._timeline.popleft()
+            if kind == fault_rules.TOOL_FRAME:        # pending from t, as the hub submitted it live
+                return lambda: self._controller("tools").enqueue(next(self._seq), t, can.Message(
+                    arbitration_id=params["id"], is_extended_id=params["extended"], dlc=params["dlc"],
+                    data=params["data"], is_rx=False))
             # at the end of the frame on the wire at t: an instant that no window boundary moves
             return lambda: self._apply_fault(max(t, self._last_outcome_ns), kind, params)
         recovery = self._next_recovery()

@@ -10,35 +10,45 @@ Registered under the ``can.interface`` entry point (pyproject.toml), so while
 ``channel`` picks the run: ``None`` (default) is the newest live run under
 ``runs/`` (or ``$AXEBOT_RUNS_ROOT``, or the project's own ``runs/``); a run directory
 path or a run id picks another one.  The bus reads ``run.json``'s
-``"socketcand": {"host", "port", "channel"}`` and speaks socketcand to the hub
-through python-can's own ``SocketCanDaemonBus`` (BusABC contract, python-can 4.x
-``can/bus.py``): frames carry the stamps of the run's can.log (its ``[run] epoch_s``
-plus the virtual time).  What socketcand cannot say (RTR, bus state) is not available
-here.
+``"socketcand": {"host", "port", "channel"}`` and speaks socketcand to the hub with
+its own small client (the frame syntax of python-can's ``SocketCanDaemonBus``, whose
+handshake cannot carry a token; BusABC contract, python-can 4.x ``can/bus.py``): frames
+carry the stamps of the run's can.log (its ``[run] epoch_s`` plus the virtual time).
+What socketcand cannot say (RTR, bus state) is not available here.
+
+The bus is read-only unless the run was started with ``--can-write`` and this user can
+read the run's token (``credentials/can_token``, mode 0600): then the bus is opened with
+it (``< open can0 TOKEN >``) and ``send`` puts frames on the bus. On a read-only bus
+``send`` asks the hub, which refuses, and raises ``can.CanOperationError`` with its reason.
 """
 
 from __future__ import annotations
 
-import logging
 import os
+import re
+import select
 import signal
 import socket
 import threading
+import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
 import can
-from can.interfaces.socketcand import SocketCanDaemonBus
+from can.interfaces.socketcand.socketcand import (convert_ascii_message_to_can_message,
+                                                  convert_can_message_to_ascii_message)
 
 from network import runs
 from network.can.socketcand import require_loopback
+from network.can.tool_access import read_token
 from network.errors import UserError
-
-# python-can's socketcand client warns once per TCP chunk boundary under load
-logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 PROJECT_RUNS = Path(__file__).resolve().parents[2] / "runs"
 CONNECT_TIMEOUT_S = 2.0
+REPLY_TIMEOUT_S = 5.0
+# an error *frame* is ``< error 8-hex-digit-ID SEC.USEC DATA >``; any other ``< error ... >`` is the hub's refusal
+_ERROR_FRAME = re.compile(r"< error [0-9A-F]{8} \d+\.\d{6} [0-9A-F]* >")
 
 
 def runs_roots(runs_root: str | Path | None = None) -> list[Path]:
@@ -97,25 +107,27 @@ class AxebotBus(can.BusABC):
         _probe(host, port, info.run_id)
         _let_ctrl_c_end_the_tool()
         try:
-            self._inner = SocketCanDaemonBus(channel=bus_channel, host=host, port=port)
+            self._inner = SocketcandClient(host, port, bus_channel, read_token(info.run_dir))
         except (can.CanError, OSError, TimeoutError) as err:
             raise can.CanInitializationError(f"axebot: run {info.run_id}: socketcand handshake failed: {err}") from None
         self.run = info
+        self.writable = self._inner.writer
         self.channel_info = f"axebot run {info.run_id} (socketcand {host}:{port} {bus_channel})"
         self._can_protocol = can.CanProtocol.CAN_20
         super().__init__(channel=channel if channel is not None else info.run_id, can_filters=can_filters, **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Queue a frame as node "tools" at the hub's next window (RTR is not expressible)."""
+        """Queue a frame as node "tools" at the hub's next window (RTR is not expressible).
+
+        On a bus opened read-only, the hub's refusal comes back as CanOperationError."""
         check_sendable(msg)
         try:
-            self._inner.send(msg, timeout)
+            self._inner.send(msg)
         except OSError as err:
             raise can.CanOperationError(f"axebot: send failed: {err}") from err
 
     def _recv_internal(self, timeout: float | None):
-        msg, _ = self._inner._recv_internal(timeout)
-        return msg, False
+        return self._inner.recv(timeout), False
 
     def shutdown(self) -> None:
         super().shutdown()
@@ -133,6 +145,112 @@ class AxebotBus(can.BusABC):
                 if info.is_live() and "socketcand" in info.data:
                     found.append({"interface": "axebot", "channel": str(path.parent)})
         return found
+
+
+class SocketcandClient:
+    """The rawmode client side of network/can/socketcand.py, with the token handshake.
+
+    Frames are parsed as python-can's socketcand client parses them; a ``< error TEXT >``
+    that is not an error frame is the hub refusing something this client sent.
+    """
+
+    def __init__(self, host: str, port: int, channel: str, token: str | None) -> None:
+        self.writer = token is not None
+        self.channel = channel
+        self._sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S)
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._buffer = ""
+        self._frames: deque[can.Message] = deque()
+        self._refusals: deque[str] = deque()
+        self._echoes = 0
+        self._handshake: str | None = None
+        self._lock = threading.Lock()
+        try:
+            self._expect("< hi >")
+            self._sock.sendall(f"< open {channel}{' ' + token if token else ''} >".encode("ascii"))
+            self._expect("< ok >")
+            self._sock.sendall(b"< rawmode >")
+            self._expect("< ok >")
+        except BaseException:
+            self._sock.close()
+            raise
+        self._sock.settimeout(None)
+
+    def _expect(self, reply: str) -> None:
+        """The next handshake reply must be ``reply``; the hub's refusal says why not."""
+        deadline = time.monotonic() + REPLY_TIMEOUT_S
+        while self._handshake is None and not self._refusals:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._pump(left):
+                raise can.CanError(f"no {reply} from the hub within {REPLY_TIMEOUT_S:g} s")
+        got, self._handshake = self._handshake, None
+        if got != reply:
+            raise can.CanError(f"expected {reply}, got: {got or self._refusals.popleft()}")
+
+    def _pump(self, timeout: float | None) -> bool:
+        """Read what the hub sent (up to ``timeout`` s); False when it closed the connection."""
+        readable, _, _ = select.select([self._sock], [], [], timeout)
+        if not readable:
+            return True
+        with self._lock:
+            try:
+                data = self._sock.recv(65536, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return True             # another thread took it
+            if not data:
+                return False
+            self._buffer += data.decode("ascii", "replace")
+            while (end := self._buffer.find(">")) != -1:
+                start = self._buffer.rfind("<", 0, end)
+                message, self._buffer = self._buffer[start:end + 1] if start != -1 else "", self._buffer[end + 1:]
+                self._take(message)
+        return True
+
+    def _take(self, message: str) -> None:
+        if message.startswith("< frame ") or _ERROR_FRAME.fullmatch(message):
+            msg = convert_ascii_message_to_can_message(message)
+            if msg is not None:
+                msg.channel = self.channel
+                self._frames.append(msg)
+        elif message.startswith("< error "):
+            self._refusals.append(message[len("< error "):-2])
+        elif message == "< echo >":
+            self._echoes += 1
+        elif message in ("< hi >", "< ok >"):
+            self._handshake = message
+
+    def recv(self, timeout: float | None) -> can.Message | None:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._frames:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return None
+            if not self._pump(left):
+                raise can.CanOperationError("axebot: the hub closed the connection (the run ended?)")
+        return self._frames.popleft()
+
+    def send(self, msg: can.Message) -> None:
+        if self._refusals:          # what the hub answered to earlier frames
+            count, last = len(self._refusals), self._refusals[-1]
+            self._refusals.clear()
+            raise can.CanOperationError(f"axebot: frame not sent: the hub refused {count} earlier "
+                                        f"frame(s): {last}")
+        line = convert_can_message_to_ascii_message(msg).encode("ascii")
+        if self.writer:
+            self._sock.sendall(line)
+            return
+        # read-only: the hub says why it refuses; its answer comes before the echo asked after it
+        seen = self._echoes
+        self._sock.sendall(line + b"< echo >")
+        deadline = time.monotonic() + REPLY_TIMEOUT_S
+        while self._echoes == seen and time.monotonic() < deadline:
+            if not self._pump(max(0.0, deadline - time.monotonic())):
+                break
+        why = self._refusals.popleft() if self._refusals else "no answer from the hub"
+        raise can.CanOperationError(f"axebot: frame not sent: {why}")
+
+    def shutdown(self) -> None:
+        self._sock.close()
 
 
 def check_sendable(msg: can.Message) -> None:

@@ -9,6 +9,13 @@ upper-case hex without spaces; the timestamp is the one can.log gives it: the ru
 client may send ``< send ID DLC B0 B1 ... >``, which :meth:`drain_tool_frames` hands
 to the hub.  ``< echo >`` is answered; BCM and control modes are refused.
 
+Writing is the run's to give (``network.can.tool_access``): a server made without a
+``write_token`` is read-only for everyone, and with one, only a client that opened the
+bus with it (``< open can0 TOKEN >``; ``< open can0 >`` opens it read-only, as stock
+clients do) may send. Every refused ``send`` is answered ``< error ... >`` saying why and
+counted; nothing of it reaches the hub. At most ``max_tool_frames`` sent frames wait for
+the hub's next round; more are answered ``< error ... >`` and counted as dropped.
+
 The python-can client (``SocketCanDaemonBus``, 4.6.1) expects each handshake reply in
 a single ``recv`` with exact equality, so no frame is sent to a client until 50 ms
 after its ``rawmode`` reply; an empty data field keeps its separating space
@@ -22,6 +29,7 @@ per-client buffers, so the hub never blocks on a slow tool (a client more than
 
 from __future__ import annotations
 
+import hmac
 import ipaddress
 import logging
 import re
@@ -39,6 +47,7 @@ log = logging.getLogger(__name__)
 RAWMODE_SETTLE_S = 0.05
 MAX_BUFFER = 4 * 1024 * 1024
 MAX_COMMAND = 256      # bytes; the longest real command (an extended send of 8 bytes) is ~45
+MAX_TOOL_FRAMES = 1024  # sent frames waiting for the hub's next round, all clients together
 
 
 def require_loopback(host: str) -> None:
@@ -118,6 +127,7 @@ class _Client:
     out: bytearray = field(default_factory=bytearray)
     raw: bool = False
     opened: bool = False
+    writer: bool = False         # opened with the run's token
     frames_from: float = 0.0     # monotonic instant after which bus frames may flow
     pending: list[bytes] = field(default_factory=list)   # frames held during the settle time
 
@@ -126,12 +136,15 @@ class SocketcandServer:
     """The hub's socketcand endpoint; see the module docstring."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, channel: str = "can0",
-                 max_buffer: int = MAX_BUFFER, epoch_s: int = 0, named_by_user: bool = False) -> None:
+                 max_buffer: int = MAX_BUFFER, epoch_s: int = 0, named_by_user: bool = False,
+                 write_token: str | None = None, max_tool_frames: int = MAX_TOOL_FRAMES) -> None:
         # loopback unless the user named another address (a compose deployment that
         # publishes the bus); never a wildcard, which would listen on every interface
         require_named(host) if named_by_user else require_loopback(host)
         self.host, self.channel, self.max_buffer = host, channel, max_buffer
         self.epoch_s = epoch_s
+        self._write_token = write_token
+        self.max_tool_frames = max_tool_frames
         self._requested_port = port
         self._listener: socket.socket | None = None
         self._sel = selectors.DefaultSelector()
@@ -143,6 +156,13 @@ class SocketcandServer:
         self._closing = False
         self._wake_pending = False
         self.dropped_clients = 0
+        self.refused_sends = 0           # sends from clients without the right to write
+        self.refused_opens = 0           # an open with a wrong token, or a token where writing is off
+        self.dropped_tool_frames = 0     # sends beyond max_tool_frames waiting
+
+    @property
+    def writable(self) -> bool:
+        return self._write_token is not None
 
     # ------------------------------------------------------------------ API
     @property
@@ -333,27 +353,56 @@ class SocketcandServer:
         words = command.strip("<> ").split()
         verb = words[0] if words else ""
         if verb == "open":
-            if len(words) == 2 and words[1] == self.channel:
-                client.opened = True
-                return "< ok >"
-            return f"< error unknown bus, this endpoint serves {self.channel} >"   # our own name, ASCII
+            if len(words) not in (2, 3) or words[1] != self.channel:
+                return f"< error unknown bus, this endpoint serves {self.channel} >"   # our own name, ASCII
+            if len(words) == 3:
+                refusal = self._check_token(words[2])
+                if refusal:
+                    self.refused_opens += 1
+                    return refusal
+                client.writer = True
+            client.opened = True
+            return "< ok >"
         if verb == "rawmode" and client.opened:
             with self._lock:
                 client.raw = True
                 client.frames_from = time.monotonic() + RAWMODE_SETTLE_S
             return "< ok >"
         if verb == "send" and client.raw:
+            if not client.writer:
+                self.refused_sends += 1
+                return self._read_only_reason()
             try:
                 frame = parse_send(command)
             except ValueError as err:
                 return f"< error {err} >"
             with self._lock:
+                if len(self._tool_frames) >= self.max_tool_frames:
+                    self.dropped_tool_frames += 1
+                    return (f"< error frame dropped: {self.max_tool_frames} sent frames already wait "
+                            "for the bus >")
                 self._tool_frames.append(frame)
             return None
         if verb == "echo":
             return "< echo >"
         shown = verb if _VERB.fullmatch(verb) else "?"     # never echo a '>' or a non-ASCII byte
         return f"< error command {shown} not supported (rawmode only) >"
+
+    def _check_token(self, offered: str) -> str | None:
+        """None if ``offered`` is the run's token; else the refusal (never quoting it)."""
+        if self._write_token is None:
+            return ("< error this run's bus is read-only: no token opens it for writing "
+                    "(start the run with --can-write) >")
+        if not hmac.compare_digest(offered.encode("ascii"), self._write_token.encode("ascii")):
+            return "< error wrong token: the run's token is in its credentials/can_token >"
+        return None
+
+    def _read_only_reason(self) -> str:
+        if self._write_token is None:
+            return ("< error send refused: this run's bus is read-only to tools "
+                    "(start it with axebot up --can-write) >")
+        return ("< error send refused: this client opened the bus read-only; open it with the "
+                "run's token (open can0 TOKEN, the token in the run's credentials/can_token) >")
 
     def _release_settled(self) -> None:
         now = time.monotonic()
