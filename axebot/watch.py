@@ -35,9 +35,10 @@ def watching(run_dir: Path, scenario: dict[str, Any], duration_s: float | None, 
             except OSError as err:
                 raise UserError(f"--view {view}: cannot listen on {host}:{port} ({err.strerror})") from None
             runs.update_run(run_dir, web_view=web.url)     # where tools (and the tests) find it
-            say(f"  web view       {web.url}")
-            if host not in ("127.0.0.1", "::1", "localhost"):
-                say(f"  warning        the web view listens on {host}: whoever reaches it can send goals")
+            say(f"  web view       {web.page_url}")
+            if web.token is not None:
+                say(f"  warning        the web view listens on {host}: whoever reaches it sees the run; goals "
+                    "need the token in this address (also in credentials/view_token)")
         title = f"axebot run {info.run_id} ({scenario.get('name')})"
         with LivePanel(feed, sys.stderr if json_summary else sys.stdout, duration_s, title):
             yield

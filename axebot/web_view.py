@@ -21,17 +21,31 @@ NetPC has some); the path from the tail of the robot's ``ground_truth.csv`` (eve
 at least every 100 ms of virtual time; robot K >= 2 writes its own in ``robotK/``.
 
 The server is the standard library's ThreadingHTTPServer on 127.0.0.1 unless the user
-names another address; it answers only requests whose Host is its own address, and a
-goal only as JSON from its own page, so another site open in the same browser cannot
-drive the robot.
+names another address (never a wildcard such as 0.0.0.0: one named address); it answers
+only requests whose Host is its own address, and a goal only as JSON from its own page,
+so another site open in the same browser cannot drive the robot. Listening beyond
+loopback, it also asks every goal for the view's token (``X-Axebot-Token``), which the
+page takes from the address the launcher prints (``?token=...``; also in the run's
+``credentials/view_token``, mode 0600).
+
+Every request gets an HTTP answer, never a traceback: a Content-Length that is not a
+number or beyond ``MAX_BODY_BYTES``, a body that does not arrive within
+``REQUEST_TIMEOUT_S`` (each read is bounded, so a short body cannot hold a thread), JSON
+nested too deeply or with NaN, a coordinate that is not a number (``true`` is no 1.0),
+a robot that is not an integer, an unknown key. A client that hangs up is dropped quietly.
 """
 
 from __future__ import annotations
 
 import csv
+import hmac
 import io
+import ipaddress
 import json
+import logging
 import math
+import secrets
+import sys
 import threading
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -45,13 +59,20 @@ import msgpack
 from axebot.fleet_status import robot_status
 from axebot.status_feed import StatusFeed
 from network import fleet
+from network.access import CREDENTIALS_DIR, private_folder, write_private
 from network.errors import UserError
 from nodes.netpc.goals import validate_goal
+
+log = logging.getLogger(__name__)
 
 TIMELINE_NS = 200_000_000          # the timeline shows the newest 200 ms: four kinematic periods
 PATH_STEP_M = 0.002                # a path point every 2 mm of travel keeps a long run light
 PATH_MAX_POINTS = 20_000
 MAX_BODY_BYTES = 4096
+REQUEST_TIMEOUT_S = 5.0            # every read of a request: a client that stalls is answered and dropped
+TOKEN_HEADER = "X-Axebot-Token"
+TOKEN_FILE = "view_token"
+GOAL_KEYS = ("x_m", "y_m", "theta_rad")
 
 
 def parse_address(text: str | None) -> tuple[str, int]:
@@ -65,7 +86,22 @@ def parse_address(text: str | None) -> tuple[str, int]:
         raise UserError(f"--view {text!r}: give a port (8080) or HOST:PORT (127.0.0.1:8080)") from None
     if not 0 <= number <= 65535:
         raise UserError(f"--view {text!r}: a port is 0 to 65535")
-    return (host.strip("[]") or "127.0.0.1"), number
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        wildcard = ipaddress.ip_address(host).is_unspecified
+    except ValueError:
+        wildcard = False                  # a name: the server listens where it resolves
+    if wildcard:
+        raise UserError(f"--view {text!r}: name the one address to listen on, not a wildcard "
+                        "(which would serve goals on every interface)")
+    return host, number
+
+
+def is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
 
 
 class BadRequest(UserError):
@@ -86,6 +122,39 @@ def robot_number(value: Any, robots: int) -> int:
         raise BadRequest(f"robot {value!r}: this run has " +
                          ("one robot, 1" if robots == 1 else f"robots 1 to {robots}"))
     return number
+
+
+def _no_constant(name: str) -> Any:
+    raise BadRequest(f"{name} is not a JSON number")
+
+
+def goal_request(body: bytes, robots: int) -> tuple[int, tuple[Any, Any, Any]]:
+    """A goal's body, strictly: a JSON object of the three coordinates as numbers (not
+    booleans, not strings) and an optional integer robot; the robot and the raw
+    coordinates, or a BadRequest saying what is wrong."""
+    try:
+        request = json.loads(body.decode("utf-8"), parse_constant=_no_constant)
+    except UnicodeDecodeError:
+        raise BadRequest("a goal is JSON text (UTF-8)") from None
+    except RecursionError:
+        raise BadRequest("a goal is a flat JSON object; this one is nested too deeply") from None
+    except json.JSONDecodeError as err:
+        raise BadRequest(f"a goal is JSON ({err.msg} at byte {err.pos})") from None
+    if not isinstance(request, dict):
+        raise BadRequest('a goal is a JSON object {"x_m", "y_m", "theta_rad"[, "robot"]}')
+    unknown = sorted(set(request) - {*GOAL_KEYS, "robot"})
+    missing = [k for k in GOAL_KEYS if k not in request]
+    if unknown or missing:
+        raise BadRequest(f"a goal has x_m, y_m, theta_rad and an optional robot; "
+                         f"{'unknown ' + ', '.join(unknown) if unknown else 'missing ' + ', '.join(missing)}")
+    for key in GOAL_KEYS:
+        value = request[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise BadRequest(f"{key} = {json.dumps(value)[:40]}: a coordinate is a JSON number")
+    robot = request.get("robot", 1)
+    if isinstance(robot, bool) or not isinstance(robot, int):
+        raise BadRequest(f"robot = {json.dumps(robot)[:40]}: a robot is a JSON integer")
+    return robot_number(robot, robots), tuple(request[k] for k in GOAL_KEYS)
 
 
 def _value(entry: Any) -> Any:
@@ -263,7 +332,7 @@ class WebView:
     """The HTTP server and what it shows; ``start()``, ``url``, ``close()``."""
 
     def __init__(self, feed: StatusFeed, run_dir: Path, scenario: dict[str, Any],
-                 host: str = "127.0.0.1", port: int = 0) -> None:
+                 host: str = "127.0.0.1", port: int = 0, require_token: bool | None = None) -> None:
         self.feed = feed
         self.run_dir = run_dir
         self.scenario = scenario
@@ -277,14 +346,28 @@ class WebView:
         self.timelines = {k: TimelineTail(fleet.robot_dir(run_dir, k) / "psoc_trace.msgpack") for k in numbers}
         self._lock = threading.Lock()
         self.goals_sent = 0
-        self.server = ThreadingHTTPServer((host, port), _handler(self))
-        self.server.daemon_threads = True
+        # beyond loopback a goal needs the view's token (a test may ask for it on loopback)
+        if require_token is None:
+            require_token = not is_loopback(host)
+        self.token = secrets.token_urlsafe(24) if require_token else None
+        self.server = _Server((host, port), _handler(self))
+        if self.token is not None:
+            write_private(private_folder(run_dir / CREDENTIALS_DIR) / TOKEN_FILE, self.token + "\n")
         self._thread = threading.Thread(target=self.server.serve_forever, name="web-view", daemon=True)
 
     @property
     def url(self) -> str:
         host, port = self.server.server_address[:2]
         return f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
+
+    @property
+    def page_url(self) -> str:
+        """The page's address with the view's token, if goals need one (for the terminal only)."""
+        return self.url if self.token is None else f"{self.url}?token={self.token}"
+
+    def token_ok(self, offered: str | None) -> bool:
+        return self.token is None or (offered is not None and hmac.compare_digest(
+            offered.encode("utf-8", "replace"), self.token.encode()))
 
     def allowed_hosts(self) -> set[str]:
         host, port = self.server.server_address[:2]
@@ -353,22 +436,28 @@ class WebView:
             return None
 
     def goal(self, body: bytes) -> dict[str, Any]:
-        try:
-            request = json.loads(body)
-            # the robot first: a goal for a robot the run does not have is a wrong request
-            robot = robot_number(request.get("robot"), self.robots) if isinstance(request, dict) else 1
-            goal = validate_goal(float(request["x_m"]), float(request["y_m"]), float(request["theta_rad"]))
-        except (ValueError, KeyError, TypeError) as err:
-            raise UserError(f"a goal is JSON {{\"x_m\", \"y_m\", \"theta_rad\"}} of finite numbers ({err})") from None
+        robot, coordinates = goal_request(body, self.robots)
+        goal = validate_goal(*coordinates)          # a number outside what GoalPose carries: 422
         answer = self.feed.send_goal(goal, robot)
         self.goals_sent += 1
         return {"ok": True, "robot": robot, "goal": dict(zip(("x_m", "y_m", "theta_rad"), goal)),
                 "t_virtual_s": answer["t_virtual_ns"] / 1e9}
 
 
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A client that hung up or stalled is no error of ours; anything else, one line."""
+        err = sys.exc_info()[1]
+        if not isinstance(err, (ConnectionError, TimeoutError)):
+            log.error("web view: request from %s failed: %s: %s", client_address[0], type(err).__name__, err)
+
+
 def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
     class Handler(BaseHTTPRequestHandler):
         server_version = "axebot-view"
+        timeout = REQUEST_TIMEOUT_S        # on the socket: every read of the request is bounded
 
         def log_message(self, format: str, *args: Any) -> None:
             pass                  # the terminal belongs to the live panel; the page shows errors itself
@@ -379,6 +468,9 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
             self.send_header("Content-Length", str(len(body)))
             self.send_header("Cache-Control", "no-store")
             self.send_header("X-Content-Type-Options", "nosniff")
+            if code >= 400:
+                self.send_header("Connection", "close")
+                self.close_connection = True
             self.end_headers()
             self.wfile.write(body)
 
@@ -397,7 +489,7 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
             self._json(HTTPStatus.MISDIRECTED_REQUEST, {"ok": False, "error": "unknown Host"})
             return False
 
-        def do_GET(self) -> None:
+        def _get(self) -> None:
             if not self._host_ok():
                 return
             url = urlsplit(self.path)
@@ -415,7 +507,47 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
             else:
                 self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": f"no such page {route}"})
 
+        def do_GET(self) -> None:
+            self._guarded(self._get)
+
         def do_POST(self) -> None:
+            self._guarded(self._post)
+
+        def _guarded(self, method: Any) -> None:
+            """A bug a request finds answers 500 with its one line, never a traceback."""
+            try:
+                method()
+            except (ConnectionError, TimeoutError):
+                raise                                  # the client is gone: nothing to answer
+            except Exception as err:
+                log.error("web view: %s %s: %s: %s", self.command, self.path[:80], type(err).__name__, err)
+                self._json(HTTPStatus.INTERNAL_SERVER_ERROR, {"ok": False, "error": f"{type(err).__name__}: {err}"})
+
+        def _body(self) -> bytes | None:
+            """The request's body, or None once an error is answered."""
+            text = self.headers.get("Content-Length")
+            if text is None or not text.strip().isdigit() or int(text) == 0:
+                code = HTTPStatus.LENGTH_REQUIRED if text is None else HTTPStatus.BAD_REQUEST
+                return self._refuse(code, "a goal is a JSON object, sent with its Content-Length in digits")
+            length = int(text)
+            if length > MAX_BODY_BYTES:
+                return self._refuse(HTTPStatus.REQUEST_ENTITY_TOO_LARGE,
+                                    f"a goal is a small JSON object (at most {MAX_BODY_BYTES} bytes)")
+            body = b""
+            try:
+                while len(body) < length and (chunk := self.rfile.read1(length - len(body))):
+                    body += chunk
+            except TimeoutError:
+                pass
+            if len(body) < length:
+                return self._refuse(HTTPStatus.REQUEST_TIMEOUT, f"Content-Length {length} but {len(body)} bytes "
+                                    f"came within {REQUEST_TIMEOUT_S:g} s")
+            return body
+
+        def _refuse(self, code: int, error: str) -> None:
+            self._json(code, {"ok": False, "error": error})
+
+        def _post(self) -> None:
             if not self._host_ok():
                 return
             if self.path != "/api/goal":
@@ -426,11 +558,14 @@ def _handler(view: WebView) -> type[BaseHTTPRequestHandler]:
             if (self.headers.get("Content-Type", "").split(";")[0].strip() != "application/json"
                     or (origin is not None and origin.rstrip("/") not in {f"http://{h}" for h in view.allowed_hosts()})):
                 return self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": "a goal comes as JSON from this page"})
-            length = int(self.headers.get("Content-Length") or 0)
-            if not 0 < length <= MAX_BODY_BYTES:
-                return self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": "a goal is a small JSON object"})
+            if not view.token_ok(self.headers.get(TOKEN_HEADER)):
+                return self._json(HTTPStatus.FORBIDDEN, {"ok": False, "error": "this view asks a goal for its token: "
+                                  "open the page at the address with ?token= that axebot up printed"})
+            body = self._body()
+            if body is None:
+                return
             try:
-                self._json(HTTPStatus.OK, view.goal(self.rfile.read(length)))
+                self._json(HTTPStatus.OK, view.goal(body))
             except BadRequest as err:
                 self._json(HTTPStatus.BAD_REQUEST, {"ok": False, "error": str(err)})
             except UserError as err:
