@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import stat
@@ -23,7 +24,7 @@ import pytest
 from network.can import codec
 from network.can.medium import CanMedium, FrameDelivered
 from network.can.socketcand import SocketcandServer
-from network.can.tool_access import TOOL_TX_QUEUE, token_path
+from network.can.tool_access import TOOL_RATE_PER_S, TOOL_TX_QUEUE, token_path
 from network.inputs_log import as_scenario_steps, read_inputs
 from tests.netutil import LiveRun, axebot, running, wait_for
 from tests.test_socketcand_hostile import read_until
@@ -84,7 +85,7 @@ def test_writing_needs_the_runs_token(writable):
 
 def test_frames_beyond_the_endpoint_queue_are_dropped_counted_and_answered(writable):
     replies = session(writable.port, b"can0 " + TOKEN.encode(), b"< send 0 1 00 >" * 25)
-    assert replies.count(b"< error frame dropped: 10 sent frames already wait for the bus >") == 15
+    assert b"< error 15 frame(s) dropped: 10 sent frames already wait for the bus >" in replies
     assert len(writable.drain_tool_frames()) == 10 and writable.dropped_tool_frames == 15
 
 
@@ -225,9 +226,12 @@ def test_a_writable_run_takes_token_frames_bounded_logs_them_and_replays_them(tm
         t_flood = run.status()["t_virtual_s"]
         run.wait_until_virtual(t_flood + 1.0)           # virtual time goes on
         tools = _status_tools(run)
-        dropped = tools["dropped_endpoint_queue_full"] + tools["dropped_tx_queue_full"]
+        dropped = tools["dropped_endpoint_queue_full"] + tools["dropped_tx_queue_full"] + tools["dropped_over_rate"]
         assert tools["admitted"] + dropped == 20_001 and dropped > 0
-        assert replies.count(b"< error frame dropped") == tools["dropped_endpoint_queue_full"]
+        # at most a burst of 64 and 1000 a virtual second were admitted
+        assert tools["admitted"] <= 1 + TOOL_TX_QUEUE + TOOL_RATE_PER_S * (run.status()["t_virtual_s"] - t_flood + 1)
+        said = sum(map(int, re.findall(rb"< error (\d+) frame\(s\) dropped", replies)))
+        assert said == tools["dropped_endpoint_queue_full"]
         assert run.status()["nodes"]["hub"]["can"]["nodes"]["tools"]["tx_pending"] <= TOOL_TX_QUEUE
         code, _, _ = run.interrupt()
         assert code == 128 + signal.SIGINT

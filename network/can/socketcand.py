@@ -14,7 +14,8 @@ Writing is the run's to give (``network.can.tool_access``): a server made withou
 bus with it (``< open can0 TOKEN >``; ``< open can0 >`` opens it read-only, as stock
 clients do) may send. Every refused ``send`` is answered ``< error ... >`` saying why and
 counted; nothing of it reaches the hub. At most ``max_tool_frames`` sent frames wait for
-the hub's next round; more are answered ``< error ... >`` and counted as dropped.
+the hub's next round; more are counted as dropped, and answered with one
+``< error N frame(s) dropped ... >`` per chunk read (a flood is not answered frame by frame).
 
 The python-can client (``SocketCanDaemonBus``, 4.6.1) expects each handshake reply in
 a single ``recv`` with exact equality, so no frame is sent to a client until 50 ms
@@ -42,12 +43,15 @@ from dataclasses import dataclass, field
 import can
 
 from network.can.recorder import bus_timestamp
+from network.can.tool_access import TOOL_TX_QUEUE
 
 log = logging.getLogger(__name__)
 RAWMODE_SETTLE_S = 0.05
 MAX_BUFFER = 4 * 1024 * 1024
 MAX_COMMAND = 256      # bytes; the longest real command (an extended send of 8 bytes) is ~45
-MAX_TOOL_FRAMES = 1024  # sent frames waiting for the hub's next round, all clients together
+# sent frames waiting for the hub's next round, all clients together: the hub admits no more
+# a round (network/can/tool_access.py), so more are not even parsed
+MAX_TOOL_FRAMES = TOOL_TX_QUEUE
 
 
 def require_loopback(host: str) -> None:
@@ -113,9 +117,12 @@ def parse_send(command: str) -> can.Message:
     return can.Message(arbitration_id=can_id, is_extended_id=extended, dlc=dlc, data=data, is_rx=False)
 
 
+_NOT_PRINTABLE = re.compile(rb"[^\x20-\x7E\t\r\n]")
+
+
 def _printable_ascii(raw: bytes) -> str | None:
     """The command as text, or None if it holds anything but printable ASCII and blanks."""
-    if any(b > 0x7E or (b < 0x20 and b not in b"\t\r\n") for b in raw):
+    if _NOT_PRINTABLE.search(raw):
         return None
     return raw.decode("ascii")
 
@@ -128,6 +135,7 @@ class _Client:
     raw: bool = False
     opened: bool = False
     writer: bool = False         # opened with the run's token
+    dropped: int = 0             # its frames dropped (the queue was full) since its last reply
     frames_from: float = 0.0     # monotonic instant after which bus frames may flow
     pending: list[bytes] = field(default_factory=list)   # frames held during the settle time
 
@@ -320,6 +328,19 @@ class SocketcandServer:
             self._flush(client)
 
     def _handle_input(self, client: _Client, data: bytes) -> None:
+        self._split_commands(client, data)
+        self._reply(client, "")
+
+    def _drop_note(self, client: _Client) -> str:
+        """One answer for the frames dropped since the last reply, not one each (a flood)."""
+        if not client.dropped:
+            return ""
+        note = (f"< error {client.dropped} frame(s) dropped: {self.max_tool_frames} sent frames already "
+                "wait for the bus >")
+        client.dropped = 0
+        return note
+
+    def _split_commands(self, client: _Client, data: bytes) -> None:
         """Split the byte stream into ``< ... >`` commands; bytes outside them are ignored."""
         buf = client.inbuf
         buf += data
@@ -346,8 +367,9 @@ class SocketcandServer:
                 self._reply(client, reply)
 
     def _reply(self, client: _Client, reply: str) -> None:
+        """``reply`` after the note of the frames dropped before it, in the order they came."""
         with self._lock:
-            client.out += reply.encode("ascii")
+            client.out += (self._drop_note(client) + reply).encode("ascii")
 
     def _command(self, client: _Client, command: str) -> str | None:
         words = command.strip("<> ").split()
@@ -372,15 +394,15 @@ class SocketcandServer:
             if not client.writer:
                 self.refused_sends += 1
                 return self._read_only_reason()
+            if len(self._tool_frames) >= self.max_tool_frames:     # full: not even parsed
+                self.dropped_tool_frames += 1
+                client.dropped += 1
+                return None
             try:
                 frame = parse_send(command)
             except ValueError as err:
                 return f"< error {err} >"
             with self._lock:
-                if len(self._tool_frames) >= self.max_tool_frames:
-                    self.dropped_tool_frames += 1
-                    return (f"< error frame dropped: {self.max_tool_frames} sent frames already wait "
-                            "for the bus >")
                 self._tool_frames.append(frame)
             return None
         if verb == "echo":

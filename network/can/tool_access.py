@@ -11,8 +11,11 @@ nothing reaches the bus.
 :class:`ToolGate` is the hub's side of what comes in: each round it takes the frames the
 endpoints (and a ``--vcan`` mirror, when writing is allowed) hold, lets at most
 ``TOOL_TX_QUEUE`` of them wait in the tools' controller (a SocketCAN interface's transmit
-queue: more is dropped and counted, as the kernel's ``ENOBUFS``), and logs each admitted
-frame in ``inputs.jsonl`` at its instant, so ``axebot replay`` sends it again there.
+queue: more is dropped and counted, as the kernel's ``ENOBUFS``) and at most
+``TOOL_RATE_PER_S`` a virtual second on average (bursts of ``TOOL_TX_QUEUE``): every frame
+a node receives costs the emulator a window, so a flood at the bus's full rate would slow
+virtual time to a crawl. Each admitted frame is logged in ``inputs.jsonl`` at its
+instant, so ``axebot replay`` sends it again there.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from network.errors import UserError
 TOKEN_FILE = "can_token"
 TOOLS_NODE = "tools"
 TOOL_TX_QUEUE = 64         # frames a tool may have waiting for the bus, per robot
+TOOL_RATE_PER_S = 200      # frames per virtual second, per robot: about what its own nodes send (idle ~95/s)
 
 
 def token_path(run_dir: Path) -> Path:
@@ -74,12 +78,22 @@ class ToolGate:
         self.media, self.inputs, self.writable = media, inputs, writable
         self.admitted = 0
         self.dropped = 0          # the tools' transmit queue was full
+        self.over_rate = 0        # beyond TOOL_RATE_PER_S
+        self._allowance: dict[int, tuple[float, int]] = {}   # robot -> (frames it may send, as of t_ns)
         self.ignored_vcan = 0     # frames written to the --vcan interface of a read-only run
 
     def admit(self, t_ns: int, frames: list, robot: int = 1, source: str = "socketcand") -> None:
+        if not frames:
+            return
         bus = self.media.buses[robot - 1]
         room = max(0, TOOL_TX_QUEUE - bus.node_state(TOOLS_NODE)["tx_pending"])
-        taken, self.dropped = frames[:room], self.dropped + max(0, len(frames) - room)
+        left, since = self._allowance.get(robot, (float(TOOL_TX_QUEUE), t_ns))
+        allowance = min(float(TOOL_TX_QUEUE), left + (t_ns - since) * TOOL_RATE_PER_S / 1e9)
+        rate_room = int(allowance)
+        taken = frames[:min(room, rate_room)]
+        self.dropped += max(0, min(len(frames), rate_room) - room)
+        self.over_rate += max(0, len(frames) - max(len(taken), rate_room))
+        self._allowance[robot] = (allowance - len(taken), t_ns)
         self.media.submit_tool_frames(t_ns, taken, robot=robot)
         for msg in taken:
             self.inputs.can_frame(t_ns, msg, robot, source)
@@ -94,6 +108,7 @@ class ToolGate:
 
     def status(self, servers: list) -> dict[str, Any]:
         return {"writable": self.writable, "admitted": self.admitted, "dropped_tx_queue_full": self.dropped,
+                "dropped_over_rate": self.over_rate,
                 "dropped_endpoint_queue_full": sum(s.dropped_tool_frames for s in servers),
                 "refused_read_only": sum(s.refused_sends for s in servers),
                 "refused_handshakes": sum(s.refused_opens for s in servers),
