@@ -399,7 +399,8 @@ def socketcand_target(examples: int) -> Result:
     from network.can.plugin import check_sendable
     from network.can.socketcand import SocketcandServer, _Client
 
-    server = SocketcandServer(channel="can0")        # not started: the parser alone
+    # not started: the parser alone; opened for writing, so every send reaches it
+    server = SocketcandServer(channel="can0", write_token="fuzz")
     tokens = st.sampled_from([b"<", b">", b" ", b"send", b"open", b"can0", b"rawmode", b"echo", b"800", b"7FF", b"123",
                               b"12345678", b"1", b"8", b"9", b"00", b"ff", b"\xff", b"\xe2\x80\xba", b"1_0", b"-1",
                               b"\x00", b"\r\n", b"<<", b">>"])
@@ -410,7 +411,7 @@ def socketcand_target(examples: int) -> Result:
         raw, chunks = value
         client = _Client(sock=None)
         if raw:
-            server._handle_input(client, b"< open can0 >< rawmode >")
+            server._handle_input(client, b"< open can0 fuzz >< rawmode >")
             client.out.clear()
         for chunk in chunks:
             server._handle_input(client, chunk)
