@@ -156,6 +156,41 @@ def test_a_logged_tool_frame_replays_at_its_instant_whatever_the_windows():
     assert {e[2] for e in events if e[1] == "tools"} == {0x000, 0x1ABCDEF0, 0x100}
 
 
+def test_a_fleet_robots_tool_frame_replays_on_its_own_bus():
+    """A frame a tool sent on robot 2's bus is logged with robot 2 and replayed there alone."""
+    from network import fleet, scenario as scenarios
+    from network.media import Media
+    line = {"t_ns": 1_000_000, "cmd": "can_frame", "robot": 2,
+            "can_frame": {"id": 0x7AB, "extended": False, "data": "0102"}}
+    _, injected = as_scenario_steps([line])
+    assert injected == [{"at_ns": 1_000_000, "kind": "tool_frame", "id": 0x7AB, "extended": False,
+                         "data": "0102", "robot": 2}]
+    scenario = fleet.with_robots(scenarios.load("idle"), 2)
+    scenario["can"]["faults"] = {"injected": injected}
+    media = Media(scenario, seed=1)
+    sent = {k: [] for k in (1, 2)}
+    media._on_can_frame = lambda msg, sender, robot: sent[robot].append((sender, msg.arbitration_id))
+    for k in (0, 1):
+        media.advance_can(5_000_000, k)
+    assert ("tools", 0x7AB) in sent[2] and all(sender != "tools" for sender, _ in sent[1])
+
+
+def test_a_prepared_run_opens_its_bus_for_writing_from_run_json(tmp_path):
+    from network.can.tool_access import open_for_writing, write_requested
+    out = axebot("prepare", "--can-write", "--run-dir", str(tmp_path / "run"), "--run-id", "r",
+                 "--router", "tcp/127.0.0.1:7447", "--socketcand-port", "40000")
+    assert out.returncode == 0, out.stderr
+    assert write_requested(tmp_path / "run", False)
+    token = open_for_writing(tmp_path / "run", True)
+    assert token_path(tmp_path / "run").read_text().strip() == token
+    assert stat.S_IMODE(token_path(tmp_path / "run").stat().st_mode) == 0o600
+    # a later hub of the same directory started read-only leaves no token for a tool to offer
+    assert open_for_writing(tmp_path / "run", False) is None and not token_path(tmp_path / "run").exists()
+    out = axebot("prepare", "--run-dir", str(tmp_path / "ro"), "--run-id", "r2",
+                 "--router", "tcp/127.0.0.1:7447", "--socketcand-port", "40000")
+    assert out.returncode == 0 and not write_requested(tmp_path / "ro", False)
+
+
 # --------------------------------------------------------------- against a live run
 
 def _status_tools(run: LiveRun) -> dict:
@@ -240,7 +275,8 @@ def test_a_writable_run_takes_token_frames_bounded_logs_them_and_replays_them(tm
     logged = [line for line in read_inputs(tmp_path / "orig" / "inputs.jsonl") if line["cmd"] == "can_frame"]
     assert logged[0]["can_frame"]["id"] == 0x100 and len(logged) == tools["admitted"]
     assert all(line["can_frame"] == {"id": 0, "extended": False, "data": "00"} for line in logged[1:])
-    out = axebot("replay", str(tmp_path / "orig"), "--run-dir", str(tmp_path / "again"), timeout=600)
-    assert out.returncode == 0, out.stderr
-    for name in ("ground_truth.csv", "telemetry.csv", "can.log"):
-        assert (tmp_path / "orig" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+    for again, inline in (("again", ()), ("inline", ("--inline",))):
+        out = axebot("replay", str(tmp_path / "orig"), "--run-dir", str(tmp_path / again), *inline, timeout=600)
+        assert out.returncode == 0, out.stderr
+        for name in ("ground_truth.csv", "telemetry.csv", "can.log"):
+            assert (tmp_path / "orig" / name).read_bytes() == (tmp_path / again / name).read_bytes(), (again, name)
