@@ -30,7 +30,8 @@ page takes from the address the launcher prints (``?token=...``; also in the run
 
 Every request gets an HTTP answer, never a traceback: a Content-Length that is not a
 number or beyond ``MAX_BODY_BYTES``, a body that does not arrive within
-``REQUEST_TIMEOUT_S`` (each read is bounded, so a short body cannot hold a thread), JSON
+``REQUEST_TIMEOUT_S`` (each read is bounded, so a short body cannot hold a thread; at
+most ``MAX_CONNECTIONS`` are handled at once, more get 503), JSON
 nested too deeply or with NaN, a coordinate that is not a number (``true`` is no 1.0),
 a robot that is not an integer, an unknown key. A client that hangs up is dropped quietly.
 """
@@ -73,6 +74,10 @@ REQUEST_TIMEOUT_S = 5.0            # every read of a request: a client that stal
 TOKEN_HEADER = "X-Axebot-Token"
 TOKEN_FILE = "view_token"
 GOAL_KEYS = ("x_m", "y_m", "theta_rad")
+MAX_CONNECTIONS = 32               # handled at once; the page itself needs two
+_BUSY_BODY = b'{"ok": false, "error": "too many connections to this view at once"}'
+_BUSY = (b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: application/json\r\nConnection: close\r\n"
+         b"Content-Length: " + str(len(_BUSY_BODY)).encode() + b"\r\n\r\n" + _BUSY_BODY)
 
 
 def parse_address(text: str | None) -> tuple[str, int]:
@@ -445,7 +450,31 @@ class WebView:
 
 
 class _Server(ThreadingHTTPServer):
+    """At most ``MAX_CONNECTIONS`` handled at once (a thread each): more are answered 503
+    at once and closed, so clients that open connections and stall cannot pile up threads."""
+
     daemon_threads = True
+    request_queue_size = 2 * MAX_CONNECTIONS    # a burst is accepted (and answered) at once, not by SYN retries
+
+    def __init__(self, *args: Any) -> None:
+        self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        super().__init__(*args)
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        if not self._slots.acquire(blocking=False):
+            try:
+                request.sendall(_BUSY)
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        super().process_request(request, client_address)
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
 
     def handle_error(self, request: Any, client_address: Any) -> None:
         """A client that hung up or stalled is no error of ours; anything else, one line."""

@@ -361,7 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--socketcand-port", type=int, default=0, help="loopback port for CAN tools (0: any)")
     parser.add_argument("--socketcand-host", default=os.environ.get(SOCKETCAND_HOST_ENV, "127.0.0.1"),
                         help=f"the address CAN tools reach (default ${SOCKETCAND_HOST_ENV}, else 127.0.0.1); another "
-                             "address only where the bus is meant to be reached from outside, it has no password")
+                             "address only where the bus is meant to be reached from outside: reading it needs no password "
+                             "(writing: --can-write and the run's token)")
     parser.add_argument("--listen", action="append", default=None, metavar="tls/ADDR:PORT",
                         help="also listen here for nodes on other hosts (repeatable; default: run.json's listen)")
     parser.add_argument("--vcan", default=None, help="also mirror the bus onto this SocketCAN interface")

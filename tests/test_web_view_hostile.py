@@ -12,7 +12,7 @@ import time
 import pytest
 
 from axebot.status_feed import StatusFeed
-from axebot.web_view import REQUEST_TIMEOUT_S, TOKEN_FILE, WebView, parse_address
+from axebot.web_view import MAX_CONNECTIONS, REQUEST_TIMEOUT_S, TOKEN_FILE, WebView, parse_address
 from network import runs
 from network.errors import UserError
 from tests.netutil import axebot, running, wait_for
@@ -104,6 +104,26 @@ def test_clients_that_hang_up_leave_no_traceback_and_a_good_goal_still_goes(live
     code, answer = post(address, json.dumps({**GOAL, "robot": 1}).encode())
     assert code == 200 and answer["ok"] and answer["goal"] == GOAL, answer
     assert live.status()["goal"]["x_m"] == pytest.approx(0.5)
+
+
+def test_connections_beyond_the_limit_get_503_and_stalled_ones_are_let_go(live):
+    address = _address(live)
+    socks = [socket.create_connection(address, timeout=BOUND_S) for _ in range(MAX_CONNECTIONS + 8)]
+    answers = []
+    try:
+        for sock in socks:                     # each read until the server closes it
+            got = b""
+            while chunk := sock.recv(65536):
+                got += chunk
+            answers.append(got)
+    finally:
+        for sock in socks:
+            sock.close()
+    busy = [a for a in answers if a.startswith(b"HTTP/1.0 503")]
+    assert len(busy) >= 8 and b"too many connections" in busy[0]
+    assert all(a == b"" or a.startswith(b"HTTP/1.0 503") for a in answers)   # the stalled: closed, 5 s on
+    code, answer = post(address, json.dumps(GOAL).encode())
+    assert code == 200 and answer["ok"], answer
 
 
 def test_a_view_beyond_loopback_asks_a_goal_for_its_token(live):
