@@ -47,6 +47,7 @@ from network.errors import UserError
 PROJECT_RUNS = Path(__file__).resolve().parents[2] / "runs"
 CONNECT_TIMEOUT_S = 2.0
 REPLY_TIMEOUT_S = 5.0
+MAX_REPLY = 512              # bytes; the hub's longest reply is ~200
 # an error *frame* is ``< error 8-hex-digit-ID SEC.USEC DATA >``; any other ``< error ... >`` is the hub's refusal
 _ERROR_FRAME = re.compile(r"< error [0-9A-F]{8} \d+\.\d{6} [0-9A-F]* >")
 
@@ -199,11 +200,12 @@ class SocketcandClient:
                 return True             # another thread took it
             if not data:
                 return False
-            self._buffer += data.decode("ascii", "replace")
-            while (end := self._buffer.find(">")) != -1:
-                start = self._buffer.rfind("<", 0, end)
-                message, self._buffer = self._buffer[start:end + 1] if start != -1 else "", self._buffer[end + 1:]
-                self._take(message)
+            *messages, rest = (self._buffer + data.decode("ascii", "replace")).split(">")
+            self._buffer = rest[-MAX_REPLY:]      # an unclosed reply is cut, as the hub cuts commands
+            for part in messages:
+                start = part.rfind("<")
+                if start != -1:
+                    self._take(part[start:] + ">")
         return True
 
     def _take(self, message: str) -> None:
