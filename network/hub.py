@@ -29,6 +29,7 @@ from network import access, fleet, keys, runs, tls, topology, zenoh_config
 from network.errors import UserError
 from network.liveliness import AliveRoles
 from network.can.socketcand import SocketcandServer
+from network.can.tool_access import ToolGate, open_for_writing, write_requested
 from network.can.vcan_bridge import VcanBridge
 from network.conductor import ParticipantFailed
 from network.hub_core import Forward, HubCore
@@ -119,11 +120,12 @@ class HubOptions:
     hold: bool = False                    # wait at t = 0, then where a client says
     socketcand_host: str = "127.0.0.1"    # another address only where the user named one
     attach_timeout: float = ATTACH_TIMEOUT_S
+    can_write: bool = False               # tools holding the run's token may send frames
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> "HubOptions":
         return cls(args.run_dir, args.key_prefix, args.speed, args.duration, args.socketcand_port, args.vcan,
-                   args.hold, args.socketcand_host, args.attach_timeout)
+                   args.hold, args.socketcand_host, args.attach_timeout, args.can_write)
 
 
 class Hub:
@@ -141,6 +143,8 @@ class Hub:
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         # what the hub opens is closed in reverse order, also when a later step fails
         self._resources = ExitStack()
+        # read-only to tools unless the user opened the bus for writing (network/can/tool_access.py)
+        write_token = open_for_writing(self.run_dir, write_requested(self.run_dir, args.can_write))
         try:
             self.core = HubCore(self.topology, scenario, self.run_dir, self.transport, end_ns, args.speed,
                                 self.log.warning)
@@ -152,7 +156,8 @@ class Hub:
                 # it there; every other bus is on a free port the hub publishes
                 server = SocketcandServer(host=args.socketcand_host, port=args.socketcand_port if b == 0 else 0,
                                           channel="can0", epoch_s=self.core.settings["epoch_s"],
-                                          named_by_user=args.socketcand_host != "127.0.0.1")
+                                          named_by_user=args.socketcand_host != "127.0.0.1",
+                                          write_token=write_token)
                 server.start()
                 self._resources.callback(server.close)
                 self.socketcands.append(server)
@@ -161,6 +166,7 @@ class Hub:
                 self._publish_buses()
             self.inputs = InputsLog(self.run_dir)
             self._resources.callback(self.inputs.close)
+            self.tools = ToolGate(self.media, self.inputs, writable=write_token is not None)
             self.vcan = VcanBridge(args.vcan).start() if args.vcan else None
             if self.vcan is not None:
                 self._resources.callback(self.vcan.close)
@@ -212,9 +218,9 @@ class Hub:
         rounds, never on Zenoh's thread, at the commit horizon ``t_ns``."""
         answer_status(self._status_queries, keys.status(self.prefix, "hub"), self)
         for b, server in enumerate(self.socketcands):
-            self.media.submit_tool_frames(t_ns, server.drain_tool_frames(), bus_index=b)
+            self.tools.admit(t_ns, server.drain_tool_frames(), bus_index=b)
         if self.vcan is not None:
-            self.media.submit_tool_frames(t_ns, self.vcan.drain())
+            self.tools.admit_vcan(t_ns, self.vcan.drain())
         self._admit_inputs(t_ns)
         while True:
             try:
@@ -280,6 +286,7 @@ class Hub:
                 out["robots"][str(k)]["socketcand"] = self._bus_endpoint(b)
         return {**out, "robots_in_fleet": self.media.robots, "network": self.topology.name,
                 "socketcand": self._bus_endpoint(0) if self.socketcands else None,
+                "tool_frames": self.tools.status(self.socketcands),
                 "malformed_dones": self.transport.malformed,
                 "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
 
@@ -361,10 +368,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--socketcand-port", type=int, default=0, help="loopback port for CAN tools (0: any)")
     parser.add_argument("--socketcand-host", default=os.environ.get(SOCKETCAND_HOST_ENV, "127.0.0.1"),
                         help=f"the address CAN tools reach (default ${SOCKETCAND_HOST_ENV}, else 127.0.0.1); another "
-                             "address only where the bus is meant to be reached from outside, it has no password")
+                             "address only where the bus is meant to be reached from outside: reading it needs no password "
+                             "(writing: --can-write and the run's token)")
     parser.add_argument("--listen", action="append", default=None, metavar="tls/ADDR:PORT",
                         help="also listen here for nodes on other hosts (repeatable; default: run.json's listen)")
     parser.add_argument("--vcan", default=None, help="also mirror the bus onto this SocketCAN interface")
+    parser.add_argument("--can-write", action="store_true",
+                        help="let CAN tools holding the run's token (credentials/can_token) send frames; "
+                             "default: the bus is read-only to them (also run.json's \"can_write\": true)")
     parser.add_argument("--attach-timeout", type=float, default=ATTACH_TIMEOUT_S,
                         help=f"seconds to wait for every node (default {ATTACH_TIMEOUT_S:g}; nodes started by hand "
                              "on other hosts may need longer)")

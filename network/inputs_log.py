@@ -6,15 +6,19 @@ One JSON object per line, in the order they took effect::
     {"t_ns": 2500000000, "cmd": "trajectory", "trajectory": {"radius_m": 2.0, ...}}
     {"t_ns": 3000000000, "cmd": "fault", "fault": {"kind": "unplug", "node": "gateway"}}
     {"t_ns": 3500000000, "cmd": "goal", "goal": [0.0, 0.0, 0.0], "robot": 2}
+    {"t_ns": 4000000000, "cmd": "can_frame", "can_frame": {"id": 256, "extended": false, "data": "C800..."},
+     "via": "socketcand"}
 
 A fleet's robot K >= 2 is named by ``robot``; a line without it is robot 1's. A fault on
 a CAN bus other than the network's first names it with ``bus``.
 
 A command is in the form of a ``[[mission]]`` step of the node that takes the network's
 outside inputs and is logged once that node accepted it; a CAN fault once the bus took
-it. The hub writes the file (an inline run's driver does the same): every outside input
-enters through it. What a command means is the node's business, checked by its mission
-parser when a replay gives it back.
+it; a frame a tool sent (``can_frame``, through socketcand or a ``--vcan`` interface of a
+run opened for writing) once the hub admitted it onto the bus, at that instant. The hub
+writes the file (an inline run's driver does the same): every outside input enters
+through it. What a command means is the node's business, checked by its mission parser
+when a replay gives it back.
 """
 
 from __future__ import annotations
@@ -40,6 +44,12 @@ class InputsLog:
         self._write({"t_ns": t_ns, "cmd": "fault", "fault": {"kind": kind, **shown}, **_robot(robot),
                      **({} if bus is None else {"bus": bus})})
 
+    def can_frame(self, t_ns: int, msg: Any, robot: int = 1, via: str = "socketcand", bus: str | None = None) -> None:
+        frame = {"id": msg.arbitration_id, "extended": bool(msg.is_extended_id),
+                 "data": bytes(msg.data[: msg.dlc]).hex().upper()}
+        self._write({"t_ns": t_ns, "cmd": "can_frame", "can_frame": frame, "via": via, **_robot(robot),
+                     **({} if bus is None else {"bus": bus})})
+
     def _write(self, line: dict[str, Any]) -> None:
         # flushed per line: a kill -9 of the hub must not lose an input already answered
         self._file.write(json.dumps(line, sort_keys=True) + "\n")
@@ -56,12 +66,16 @@ def _robot(robot: int) -> dict[str, int]:
 
 def as_scenario_steps(inputs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Logged inputs as ``[[mission]]`` steps and ``[<bus>.faults] injected`` entries (each
-    fault naming its ``bus`` when it is not the first)."""
+    fault naming its ``bus`` when it is not the first; a tool's frame is one of kind
+    ``tool_frame``, sent by the bus's tools node at its instant)."""
     mission, faults = [], []
     for line in inputs:
         robot = _robot(line.get("robot", 1))
         if line["cmd"] == "fault":
             faults.append({"at_ns": line["t_ns"], **line["fault"], **robot,
+                           **({"bus": line["bus"]} if "bus" in line else {})})
+        elif line["cmd"] == "can_frame":
+            faults.append({"at_ns": line["t_ns"], "kind": "tool_frame", **line["can_frame"], **robot,
                            **({"bus": line["bus"]} if "bus" in line else {})})
         else:
             mission.append({"at_s": line["t_ns"] / 1e9, line["cmd"]: line[line["cmd"]], **robot})
@@ -84,13 +98,16 @@ def read_inputs(path: Path, check_step: Callable[[dict[str, Any]], None] | None 
         if not line.strip():
             continue
         entry = _input_line(path, number, line)
-        if check_step is not None and entry["cmd"] != "fault":
+        if check_step is not None and entry["cmd"] not in BUS_INPUTS:
             try:
                 check_step(as_scenario_steps([entry])[0][0])
             except ConfigError as err:
                 raise UserError(f"{path} line {number}: {err}") from None
         out.append(entry)
     return out
+
+
+BUS_INPUTS = ("fault", "can_frame")      # the bus's own inputs; every other command is a node's
 
 
 def _input_line(path: Path, number: int, line: str) -> dict[str, Any]:
@@ -110,6 +127,9 @@ def _input_line(path: Path, number: int, line: str) -> dict[str, Any]:
         raise UserError(f"{where}: a {cmd!r} line needs its {cmd!r} value")
     if cmd == "fault" and not (isinstance(step["fault"], dict) and isinstance(step["fault"].get("kind"), str)):
         raise UserError(f"{where}: fault must be an object with its kind and parameters")
+    if cmd == "can_frame" and not (isinstance(step["can_frame"], dict)
+                                   and set(step["can_frame"]) == {"id", "extended", "data"}):
+        raise UserError(f"{where}: can_frame must be an object with id, extended and data (hex)")
     robot = step.get("robot", 1)
     if isinstance(robot, bool) or not isinstance(robot, int) or robot < 1:
         raise UserError(f"{where}: robot must be a positive integer (a fleet's robot)")

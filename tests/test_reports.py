@@ -142,7 +142,7 @@ def test_the_status_worst_is_the_firmwares_clock_and_the_summarys_the_traces_res
     for name in ("compass", "accelerometer", "uart"):       # the firmware's clock misses the ready wait
         assert own[name]["max_response_us"] < traced[name]
     status = assemble_status(runs.RunInfo(tmp_path / "run", {"run_id": "r1", "scenario": scenario["name"]}),
-                             set(roles.ALL), reports)
+                             set(ROLES), reports)
     text = format_status(status)
     assert "  task           releases  worst (firmware)  deadline misses  lost releases" in text
     row = next(line for line in text.splitlines() if line.startswith("  accelerometer "))

@@ -9,6 +9,14 @@ upper-case hex without spaces; the timestamp is the one can.log gives it: the ru
 client may send ``< send ID DLC B0 B1 ... >``, which :meth:`drain_tool_frames` hands
 to the hub.  ``< echo >`` is answered; BCM and control modes are refused.
 
+Writing is the run's to give (``network.can.tool_access``): a server made without a
+``write_token`` is read-only for everyone, and with one, only a client that opened the
+bus with it (``< open can0 TOKEN >``; ``< open can0 >`` opens it read-only, as stock
+clients do) may send. Every refused ``send`` is answered ``< error ... >`` saying why and
+counted; nothing of it reaches the hub. At most ``max_tool_frames`` sent frames wait for
+the hub's next round; more are counted as dropped, and answered with one
+``< error N frame(s) dropped ... >`` per chunk read (a flood is not answered frame by frame).
+
 The python-can client (``SocketCanDaemonBus``, 4.6.1) expects each handshake reply in
 a single ``recv`` with exact equality, so no frame is sent to a client until 50 ms
 after its ``rawmode`` reply; an empty data field keeps its separating space
@@ -22,6 +30,7 @@ per-client buffers, so the hub never blocks on a slow tool (a client more than
 
 from __future__ import annotations
 
+import hmac
 import ipaddress
 import logging
 import re
@@ -34,11 +43,15 @@ from dataclasses import dataclass, field
 import can
 
 from network.can.recorder import bus_timestamp
+from network.can.tool_access import TOOL_TX_QUEUE
 
 log = logging.getLogger(__name__)
 RAWMODE_SETTLE_S = 0.05
 MAX_BUFFER = 4 * 1024 * 1024
 MAX_COMMAND = 256      # bytes; the longest real command (an extended send of 8 bytes) is ~45
+# sent frames waiting for the hub's next round, all clients together: the hub admits no more
+# a round (network/can/tool_access.py), so more are not even parsed
+MAX_TOOL_FRAMES = TOOL_TX_QUEUE
 
 
 def require_loopback(host: str) -> None:
@@ -104,9 +117,12 @@ def parse_send(command: str) -> can.Message:
     return can.Message(arbitration_id=can_id, is_extended_id=extended, dlc=dlc, data=data, is_rx=False)
 
 
+_NOT_PRINTABLE = re.compile(rb"[^\x20-\x7E\t\r\n]")
+
+
 def _printable_ascii(raw: bytes) -> str | None:
     """The command as text, or None if it holds anything but printable ASCII and blanks."""
-    if any(b > 0x7E or (b < 0x20 and b not in b"\t\r\n") for b in raw):
+    if _NOT_PRINTABLE.search(raw):
         return None
     return raw.decode("ascii")
 
@@ -118,6 +134,8 @@ class _Client:
     out: bytearray = field(default_factory=bytearray)
     raw: bool = False
     opened: bool = False
+    writer: bool = False         # opened with the run's token
+    dropped: int = 0             # its frames dropped (the queue was full) since its last reply
     frames_from: float = 0.0     # monotonic instant after which bus frames may flow
     pending: list[bytes] = field(default_factory=list)   # frames held during the settle time
 
@@ -126,12 +144,15 @@ class SocketcandServer:
     """The hub's socketcand endpoint; see the module docstring."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, channel: str = "can0",
-                 max_buffer: int = MAX_BUFFER, epoch_s: int = 0, named_by_user: bool = False) -> None:
+                 max_buffer: int = MAX_BUFFER, epoch_s: int = 0, named_by_user: bool = False,
+                 write_token: str | None = None, max_tool_frames: int = MAX_TOOL_FRAMES) -> None:
         # loopback unless the user named another address (a compose deployment that
         # publishes the bus); never a wildcard, which would listen on every interface
         require_named(host) if named_by_user else require_loopback(host)
         self.host, self.channel, self.max_buffer = host, channel, max_buffer
         self.epoch_s = epoch_s
+        self._write_token = write_token
+        self.max_tool_frames = max_tool_frames
         self._requested_port = port
         self._listener: socket.socket | None = None
         self._sel = selectors.DefaultSelector()
@@ -143,6 +164,13 @@ class SocketcandServer:
         self._closing = False
         self._wake_pending = False
         self.dropped_clients = 0
+        self.refused_sends = 0           # sends from clients without the right to write
+        self.refused_opens = 0           # an open with a wrong token, or a token where writing is off
+        self.dropped_tool_frames = 0     # sends beyond max_tool_frames waiting
+
+    @property
+    def writable(self) -> bool:
+        return self._write_token is not None
 
     # ------------------------------------------------------------------ API
     @property
@@ -300,6 +328,19 @@ class SocketcandServer:
             self._flush(client)
 
     def _handle_input(self, client: _Client, data: bytes) -> None:
+        self._split_commands(client, data)
+        self._reply(client, "")
+
+    def _drop_note(self, client: _Client) -> str:
+        """One answer for the frames dropped since the last reply, not one each (a flood)."""
+        if not client.dropped:
+            return ""
+        note = (f"< error {client.dropped} frame(s) dropped: {self.max_tool_frames} sent frames already "
+                "wait for the bus >")
+        client.dropped = 0
+        return note
+
+    def _split_commands(self, client: _Client, data: bytes) -> None:
         """Split the byte stream into ``< ... >`` commands; bytes outside them are ignored."""
         buf = client.inbuf
         buf += data
@@ -326,23 +367,37 @@ class SocketcandServer:
                 self._reply(client, reply)
 
     def _reply(self, client: _Client, reply: str) -> None:
+        """``reply`` after the note of the frames dropped before it, in the order they came."""
         with self._lock:
-            client.out += reply.encode("ascii")
+            client.out += (self._drop_note(client) + reply).encode("ascii")
 
     def _command(self, client: _Client, command: str) -> str | None:
         words = command.strip("<> ").split()
         verb = words[0] if words else ""
         if verb == "open":
-            if len(words) == 2 and words[1] == self.channel:
-                client.opened = True
-                return "< ok >"
-            return f"< error unknown bus, this endpoint serves {self.channel} >"   # our own name, ASCII
+            if len(words) not in (2, 3) or words[1] != self.channel:
+                return f"< error unknown bus, this endpoint serves {self.channel} >"   # our own name, ASCII
+            if len(words) == 3:
+                refusal = self._check_token(words[2])
+                if refusal:
+                    self.refused_opens += 1
+                    return refusal
+                client.writer = True
+            client.opened = True
+            return "< ok >"
         if verb == "rawmode" and client.opened:
             with self._lock:
                 client.raw = True
                 client.frames_from = time.monotonic() + RAWMODE_SETTLE_S
             return "< ok >"
         if verb == "send" and client.raw:
+            if not client.writer:
+                self.refused_sends += 1
+                return self._read_only_reason()
+            if len(self._tool_frames) >= self.max_tool_frames:     # full: not even parsed
+                self.dropped_tool_frames += 1
+                client.dropped += 1
+                return None
             try:
                 frame = parse_send(command)
             except ValueError as err:
@@ -354,6 +409,22 @@ class SocketcandServer:
             return "< echo >"
         shown = verb if _VERB.fullmatch(verb) else "?"     # never echo a '>' or a non-ASCII byte
         return f"< error command {shown} not supported (rawmode only) >"
+
+    def _check_token(self, offered: str) -> str | None:
+        """None if ``offered`` is the run's token; else the refusal (never quoting it)."""
+        if self._write_token is None:
+            return ("< error this run's bus is read-only: no token opens it for writing "
+                    "(start the run with --can-write) >")
+        if not hmac.compare_digest(offered.encode("ascii"), self._write_token.encode("ascii")):
+            return "< error wrong token: the run's token is in its credentials/can_token >"
+        return None
+
+    def _read_only_reason(self) -> str:
+        if self._write_token is None:
+            return ("< error send refused: this run's bus is read-only to tools "
+                    "(start it with axebot up --can-write) >")
+        return ("< error send refused: this client opened the bus read-only; open it with the "
+                "run's token (open can0 TOKEN, the token in the run's credentials/can_token) >")
 
     def _release_settled(self) -> None:
         now = time.monotonic()
