@@ -21,6 +21,7 @@ from pathlib import Path
 import can
 import pytest
 
+from axebot.networks import resolve
 from nodes.contract import can_frames as codec
 from network.can.medium import CanMedium, FrameDelivered
 from network.can.socketcand import SocketcandServer
@@ -167,9 +168,9 @@ def test_a_fleet_robots_tool_frame_replays_on_its_own_bus():
                          "data": "0102", "robot": 2}]
     scenario = fleet.with_robots(scenarios.load("idle"), 2)
     scenario["can"]["faults"] = {"injected": injected}
-    media = Media(scenario, seed=1)
     sent = {k: [] for k in (1, 2)}
-    media._on_can_frame = lambda msg, sender, robot: sent[robot].append((sender, msg.arbitration_id))
+    media = Media(resolve("axebot"), scenario, seed=1,
+                  on_can_frame=lambda msg, sender, bus: sent[bus + 1].append((sender, msg.arbitration_id)))
     for k in (0, 1):
         media.advance_can(5_000_000, k)
     assert ("tools", 0x7AB) in sent[2] and all(sender != "tools" for sender, _ in sent[1])

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from axebot.networks import resolve
 from network import access, tls, zenoh_config
 from network.errors import UserError
 from network.process import base_arguments, resolve_endpoints
@@ -88,10 +89,11 @@ def test_a_node_takes_its_router_from_the_option_else_the_environment_else_run_j
 
 
 def test_a_relay_may_carry_what_its_nodes_may_and_knows_the_hub_by_its_certificate():
-    hub_acl = access.acl("axebot/r")
+    nodes = resolve("axebot").roles()
+    hub_acl = access.acl("axebot/r", nodes, ("netpc",))
     relay = next(p for p in hub_acl["policies"] if p["subjects"] == [access.RELAY])
     assert set(relay["rules"]) == {r["id"] for r in hub_acl["rules"]}
-    at_relay = access.relay_acl("axebot/r", tls.common_name("hub"))
+    at_relay = access.relay_acl("axebot/r", tls.common_name("hub"), nodes, ("netpc",))
     assert at_relay["default_permission"] == "deny"
     assert {"id": "hub", "cert_common_names": ["axebot hub"]} in at_relay["subjects"]
     link = next(r for r in at_relay["rules"] if r["id"] == "hub-link")
