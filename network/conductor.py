@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Protocol
 
 from network.errors import ConfigError
+from network.host import envelope_problem
 from network.media import Media
 from network.profile import WallProfile
 from network.scenario import check_keys, require_number, section
@@ -73,6 +74,26 @@ class Transport(Protocol):
 
     def dead_roles(self) -> list[str]:
         """Participants whose process is gone."""
+
+
+def protocol_problem(role: str, grant: Grant, done: Done) -> str | None:
+    """Why ``done`` is not a valid answer of ``role`` to ``grant``, or None: its role, where it
+    stopped, its lookahead and its read within the rules of docs/design.md §3, and every item
+    of its outbox an envelope the media can take (its time inside the window)."""
+    if done.role != role:
+        return f"answered as {done.role!r:.40}"
+    if not grant.t_start_ns <= done.reached_ns <= grant.t_end_ns:
+        return f"reached {done.reached_ns} ns, outside its window [{grant.t_start_ns}, {grant.t_end_ns}]"
+    if done.lookahead_ns < done.reached_ns:
+        return f"a lookahead at {done.lookahead_ns} ns, before the {done.reached_ns} ns it reached"
+    if done.sample_ns is not None and done.sample_ns != done.reached_ns:
+        return f"waits for a read at {done.sample_ns} ns, not where it stopped ({done.reached_ns} ns)"
+    for i, env in enumerate(done.outbox):
+        # a send may be stamped past the window (a gateway's processing time), never before it
+        why = envelope_problem(env, grant.t_start_ns, NEVER_NS - 1)
+        if why is not None:
+            return f"outbox item {i}: {why}"
+    return None
 
 
 class ParticipantFailed(RuntimeError):
@@ -176,6 +197,7 @@ class Conductor:
         self.passive = media.passive            # answers sample requests only; never sends by itself
         self.active = tuple(r for r in self.roles if r != self.passive)
         self.lost: dict[str, int] = {}  # a dead node: the instant it had reached (docs/design.md §1)
+        self.loss_reasons: dict[str, str] = {}
         self.on_loss: Callable[[str, int, str], None] = lambda role, t_ns, reason: None
         self.clocks = {role: _Clock() for role in self.roles}
         self.horizon_ns = 0           # the latest instant any window was granted to
@@ -215,6 +237,7 @@ class Conductor:
             raise ParticipantFailed(role, reason)
         t_ns = self.clocks[role].reached_ns
         self.lost[role] = t_ns
+        self.loss_reasons[role] = reason
         self.active = tuple(r for r in self.active if r != role)
         self._paths()
         self.media.lose(role, t_ns)
@@ -273,10 +296,12 @@ class Conductor:
     def _accept(self, role: str, grant: Grant, done: Done) -> None:
         if done.error:
             raise ParticipantFailed(role, done.error)
-        if done.role != role or not grant.t_start_ns <= done.reached_ns <= grant.t_end_ns \
-                or done.lookahead_ns < done.reached_ns:
-            raise ParticipantFailed(role, f"answered outside its window [{grant.t_start_ns}, "
-                                          f"{grant.t_end_ns}): reached {done.reached_ns}")
+        problem = protocol_problem(role, grant, done)
+        if problem is not None:
+            # what a node says is checked here, at the hub's edge: a node that breaks the
+            # protocol is that node's fault, unplugged like a dead one (the world's ends the run)
+            self.lose(role, f"broke the time protocol: {problem}")
+            return
         clock = self.clocks[role]
         clock.reached_ns = done.reached_ns
         clock.lookahead_ns = done.lookahead_ns
@@ -290,7 +315,10 @@ class Conductor:
         for env in done.outbox:
             if env.kind == REPLY:
                 self.on_reply(role, env)
-        self.media.route(role, [env for env in done.outbox if env.kind != REPLY])
+        try:
+            self.media.route(role, [env for env in done.outbox if env.kind != REPLY])
+        except ValueError as err:        # a medium refused what it was given (a frame behind its bus)
+            self.lose(role, f"broke the time protocol: {err}")
 
     def _check_answered(self, done: Done) -> None:
         """A world that answers a read without its sample would be asked again at the same

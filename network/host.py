@@ -11,7 +11,7 @@ import logging
 import traceback
 
 from network.participant import Participant
-from network.window import CAN, ETH, INPUT, SIGNAL, Done, Envelope, Grant, decode_done, decode_grant, encode_done, encode_grant
+from network.window import CAN, ETH, INPUT, REPLY, SIGNAL, Done, Envelope, Grant, decode_done, decode_grant, encode_done, encode_grant
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +89,7 @@ PAYLOAD_CHECKS = {
     # [pin, value] at a wired node; [pin, value, robot] at the world's (network/media.py)
     SIGNAL: lambda p: isinstance(p, (list, tuple)) and len(p) in (2, 3) and isinstance(p[0], str),
     INPUT: lambda p: isinstance(p, (list, tuple)) and len(p) == 2 and _int(p[0]),
+    REPLY: lambda p: isinstance(p, (list, tuple)) and len(p) == 2 and _int(p[0]),
 }
 
 
