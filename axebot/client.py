@@ -134,13 +134,21 @@ def _robot_view(reports: dict[str, Any], n: int, k: int) -> dict[str, Any]:
     psoc = reports.get(fleet.role("psoc", k), {})
     hub = reports.get("hub", {})
     return {"ground_truth": _pose(plant.get("ground_truth")), "odometry": _pose(netpc.get("odometry")),
-            "goal": netpc.get("goal"), "mode": psoc.get("mode"),
+            "goal": netpc.get("goal"), "psoc_goal": _psoc_goal(psoc.get("goal")), "mode": psoc.get("mode"),
             "can": hub.get("can") if k == 1 else _of_robot(hub, k).get("can")}
 
 
 def _of_robot(hub: dict[str, Any], k: int) -> dict[str, Any]:
     entry = (hub.get("robots") or {}).get(str(k))
     return entry if isinstance(entry, dict) else {}
+
+
+def _psoc_goal(goal: Any) -> dict[str, Any] | None:
+    """The goal the PSoC follows (``[x, y, theta]`` in its status): a CAN tool's GoalPose
+    changes it without the NetPC, whose last command is ``goal``."""
+    if not isinstance(goal, (list, tuple)) or len(goal) != 3:
+        return None
+    return dict(zip(("x_m", "y_m", "theta_rad"), goal))
 
 
 def _pose(pose: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -164,6 +172,11 @@ def _fmt_pose(pose: dict[str, Any] | None) -> str:
     return f"x={pose['x_m']:+.3f} m  y={pose['y_m']:+.3f} m  theta={pose['theta_rad']:+.3f} rad"
 
 
+def _same_pose(a: dict[str, Any], b: dict[str, Any] | None, tolerance: float = 0.0015) -> bool:
+    """Within GoalPose's resolution (1 mm, 1 mrad) and its rounding."""
+    return b is not None and all(abs(a[k] - b[k]) <= tolerance for k in ("x_m", "y_m", "theta_rad"))
+
+
 def format_status(status: dict[str, Any]) -> str:
     t = status["t_virtual_s"]
     whose = f", robot {status['robot']}" if "robot" in status else ""
@@ -172,6 +185,9 @@ def format_status(status: dict[str, Any]) -> str:
              f"  odometry      {_fmt_pose(status['odometry'])}"]
     if status.get("goal"):
         lines.append(f"  goal          {_fmt_pose(status['goal'])}")
+    psoc_goal = status.get("psoc_goal")
+    if psoc_goal and not _same_pose(psoc_goal, status.get("goal")):
+        lines.append(f"  PSoC's goal   {_fmt_pose(psoc_goal)}  (not the NetPC's: set on the CAN bus)")
     can = status.get("can") or {}
     if can:
         load = can.get("bus_load") or {}

@@ -252,6 +252,11 @@ def test_a_writable_run_takes_token_frames_bounded_logs_them_and_replays_them(tm
             assert bus.writable
             bus.send(codec.encode("GoalPose", {"x": 1.0, "y": 0.5, "theta": 0.0}))
             assert wait_for(lambda: _psoc(run)["goal"] is not None and _psoc(run)["mode"] != "idle", 120)
+        # status says whose goal the robot follows: the PSoC's, set on the bus, not the NetPC's
+        status = run.status()
+        assert status["goal"] is None and status["psoc_goal"] == {"x_m": 1.0, "y_m": 0.5, "theta_rad": 0.0}
+        shown = axebot("status", "--run-dir", str(run.run_dir)).stdout
+        assert "PSoC's goal   x=+1.000 m  y=+0.500 m  theta=+0.000 rad  (not the NetPC's: set on the CAN bus)" in shown
         # a flood from a token holder: 20 000 frames of ID 0x000 at once
         with connect(port) as sock:
             sock.sendall(f"< open can0 {token.read_text().strip()} >< rawmode >".encode())
