@@ -254,12 +254,12 @@ def check_scenario_at_the_edge(scenario: dict[str, Any], topology: Topology | No
                           "check the values you changed") from None
 
 
-def prepare_run_dir(run_dir: Path, scenario: dict[str, Any], topology: Topology) -> Path:
+def prepare_run_dir(run_dir: Path, scenario: dict[str, Any], topology: Topology, relay: bool = False) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
     topology.write(run_dir)
-    access.create(run_dir)
+    access.create(run_dir, relay=relay)
     return run_dir
 
 
@@ -287,7 +287,7 @@ def run_prepare(args: argparse.Namespace) -> int:
                         "name the ones for other hosts with --listen tls/ADDR:PORT")
     listen = hosts.checked(args)
     scenario, topology = load_checked_scenario(args.scenario, args.seed, args.robots, args.network)
-    run_dir = prepare_run_dir(args.run_dir, scenario, topology)
+    run_dir = prepare_run_dir(args.run_dir, scenario, topology, relay=bool(args.relay_listen))
     hosts.prepare_tls(run_dir, args)
     # no launcher watches a prepared run: it is live while its state says so
     runs.write_run(run_dir, {"run_id": args.run_id, "state": "running", "launcher_pid": None,

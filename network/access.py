@@ -10,7 +10,7 @@ answers only on its own ``done`` and ``status`` keys and holds only its own
 liveliness token; tools may only ask (status, the input of a node that takes inputs, CAN faults) and
 watch liveliness. Everything else is denied. A process without the run's
 credentials cannot even connect. A relay (network/relay.py, a router between sites) has
-its own user; the hub lets it carry what any node or tool behind it may, and the relay
+its own user, made only for a run prepared with one; the hub lets it carry what any node or tool behind it may, and the relay
 itself holds each of those to its own part with the same list. Rules: https://zenoh.io/docs/manual/access-control
 """
 
@@ -44,13 +44,20 @@ def run_roles(run_dir: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return net.roles(robots), inputs
 
 
-def create(run_dir: Path) -> None:
-    """New credentials for a run: one per role and one for tools, never reused."""
+def create(run_dir: Path, relay: bool = False) -> None:
+    """New credentials for a run: one per role and one for tools, never reused; one for a
+    relay only where the run has one (``axebot prepare --relay-listen``): a credential
+    that exists in no run cannot be stolen from it."""
     folder = private_folder(run_dir / CREDENTIALS_DIR)
-    users = {name: secrets.token_urlsafe(24) for name in (*run_roles(run_dir)[0], TOOLS, RELAY)}
+    users = {name: secrets.token_urlsafe(24) for name in (*run_roles(run_dir)[0], TOOLS, *([RELAY] if relay else []))}
     for name, password in users.items():
         write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password}) + "\n")
     write_private(folder / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in users.items()))
+
+
+def has_relay(run_dir: Path) -> bool:
+    """Whether the run was prepared with a relay (its credential exists)."""
+    return (Path(run_dir) / CREDENTIALS_DIR / f"{RELAY}.json").exists()
 
 
 def credential(run_dir: Path, name: str) -> tuple[str, str]:
@@ -77,9 +84,9 @@ def _rule(rule_id: str, flow: str, messages: list[str], key_exprs: list[str]) ->
     return {"id": rule_id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": key_exprs}
 
 
-def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = ()) -> dict:
+def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = (), relay: bool = False) -> dict:
     """The router's access-control list for the run under ``prefix`` with these participants,
-    outside inputs going to ``input_roles``."""
+    outside inputs going to ``input_roles``, and a relay's link if the run has a relay."""
     rules, policies = [], []
     for role in nodes:
         mine = [
@@ -109,8 +116,9 @@ def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = ()) 
     policies.append({"id": "tools-policy", "rules": [r["id"] for r in tools], "subjects": [TOOLS]})
     # a relay's link carries every node and tool behind it; the relay's own copy of this
     # list holds each of those to its part
-    policies.append({"id": "relay-policy", "rules": [r["id"] for r in rules], "subjects": [RELAY]})
-    subjects = [{"id": name, "usernames": [name]} for name in (*nodes, TOOLS, RELAY)]
+    if relay:
+        policies.append({"id": "relay-policy", "rules": [r["id"] for r in rules], "subjects": [RELAY]})
+    subjects = [{"id": name, "usernames": [name]} for name in (*nodes, TOOLS, *([RELAY] if relay else []))]
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 
@@ -124,7 +132,7 @@ def relay_acl(prefix: str, hub_common_name: str, nodes: tuple[str, ...], input_r
     both ways on its link to the hub. That link is known by the hub's TLS certificate
     (its common name, checked against the run's authority): Zenoh's user/password
     authenticates only the side that connects, here the relay itself."""
-    rules = acl(prefix, nodes, input_roles)
+    rules = acl(prefix, nodes, input_roles, relay=True)
     hub = {"id": "hub-link", "permission": "allow", "flows": ["ingress", "egress"], "messages": ALL_MESSAGES,
            "key_exprs": [f"{prefix}/**"]}
     rules["rules"] = [*rules["rules"], hub]

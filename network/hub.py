@@ -423,7 +423,8 @@ def hub_config(args: Any) -> zenoh.Config:
         args.listen = [e for e in listen if isinstance(e, str)]
     server = tls.server_files(args.run_dir, "hub") if any(map(zenoh_config.is_tls, args.listen)) else None
     return zenoh_config.router_config(args.router, access.dictionary_file(args.run_dir),
-                                      access.acl(args.key_prefix, *access.run_roles(args.run_dir)),
+                                      access.acl(args.key_prefix, *access.run_roles(args.run_dir),
+                                                 relay=access.has_relay(args.run_dir)),
                                       listen=args.listen, server_tls=server)
 
 

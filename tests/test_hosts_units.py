@@ -90,7 +90,8 @@ def test_a_node_takes_its_router_from_the_option_else_the_environment_else_run_j
 
 def test_a_relay_may_carry_what_its_nodes_may_and_knows_the_hub_by_its_certificate():
     nodes = resolve("axebot").roles()
-    hub_acl = access.acl("axebot/r", nodes, ("netpc",))
+    assert all(p["subjects"] != [access.RELAY] for p in access.acl("axebot/r", nodes, ("netpc",))["policies"])
+    hub_acl = access.acl("axebot/r", nodes, ("netpc",), relay=True)
     relay = next(p for p in hub_acl["policies"] if p["subjects"] == [access.RELAY])
     assert set(relay["rules"]) == {r["id"] for r in hub_acl["rules"]}
     at_relay = access.relay_acl("axebot/r", tls.common_name("hub"), nodes, ("netpc",))
@@ -162,3 +163,15 @@ def test_a_relay_joins_the_hub_only_over_tls(tmp_path):
     from network.relay import relay_config
     with pytest.raises(UserError, match="a relay joins the hub over tls"):
         relay_config(tmp_path, "axebot/r", ["tls/10.213.0.6:7447"], "tcp/127.0.0.1:7447", tls.common_name("hub"))
+
+
+def test_a_relay_credential_exists_only_in_a_run_prepared_with_a_relay(tmp_path):
+    from tests.netutil import axebot
+    common = ["--router", "tcp/127.0.0.1:7447", "--socketcand-port", "29536", "--run-id", "r"]
+    assert axebot("prepare", "--run-dir", str(tmp_path / "plain"), *common).returncode == 0
+    assert not (tmp_path / "plain" / "credentials" / "relay.json").exists()
+    assert "relay:" not in (tmp_path / "plain" / "credentials" / "router_users.txt").read_text()
+    out = axebot("prepare", "--run-dir", str(tmp_path / "relayed"), *common, "--listen", "tls/10.213.0.1:7448",
+                 "--relay-listen", "tls/10.213.0.9:7448")
+    assert out.returncode == 0, out.stderr
+    assert access.credential(tmp_path / "relayed", access.RELAY)[0] == "relay"
