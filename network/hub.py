@@ -343,6 +343,33 @@ def input_roles(net: topology.Topology, robots: int) -> list[str]:
     return [net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes()]
 
 
+PARENT_POLL_S = 0.2
+
+
+def watch_launcher(run_dir: Path, stopping: threading.Event) -> threading.Event:
+    """Set (and ``stopping`` with it) when the launcher that started this hub is gone (a
+    ``kill -9`` of ``axebot up``): the hub then ends the run as on SIGTERM, so no node is left
+    running under PID 1. A run without a launcher (compose.yaml, processes started by hand) is
+    not watched."""
+    gone = threading.Event()
+    parent = os.getppid()
+    try:
+        launcher = runs.read_run(run_dir).data.get("launcher_pid")
+    except UserError:
+        launcher = None
+    if launcher != parent:
+        return gone
+
+    def watch() -> None:
+        while not stopping.wait(PARENT_POLL_S):
+            if os.getppid() != parent:          # re-parented: the launcher has exited
+                gone.set()
+                stopping.set()
+                return
+    threading.Thread(target=watch, name="launcher-watch", daemon=True).start()
+    return gone
+
+
 def write_failure(run_dir: Path, role: str, reason: str, t_ns: int | None, run_goes_on: bool,
                   lost: list | None = None) -> None:
     record = {"role": role, "reason": reason, "t_virtual_s": None if t_ns is None else t_ns / 1e9,
@@ -391,12 +418,22 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     session = open_session("hub", args.run_dir, config)
     token = hub = None
+    launcher_gone = watch_launcher(args.run_dir, stopping)
     try:
         token = session.liveliness().declare_token(keys.alive(args.key_prefix, "hub"))  # kept: dropping undeclares
         hub = Hub(HubOptions.from_args(args), session, stopping)
-        return hub.run()
+        code = hub.run()
+        if launcher_gone.is_set():
+            t_ns = hub.conductor.t_ns
+            setup_logging("hub").error("the launcher is gone: the run ended at t=%.6f s", t_ns / 1e9)
+            write_failure(args.run_dir, "launcher", "the launcher (axebot up) is gone; the hub ended the run",
+                          t_ns, run_goes_on=False)
+            runs.update_run(args.run_dir, state="stopped")
+        return code
     except Exception as err:
         role, reason = (err.role, err.reason) if isinstance(err, ParticipantFailed) else ("hub", f"{err}")
+        if launcher_gone.is_set():
+            role, reason = "launcher", "the launcher (axebot up) is gone; the hub stopped the run"
         setup_logging("hub").error("%s: %s", role, reason)
         t_ns = hub.conductor.clocks[role].reached_ns if hub is not None and role in hub.conductor.clocks else None
         write_failure(args.run_dir, role, reason, t_ns, run_goes_on=False)

@@ -422,3 +422,23 @@ def test_malformed_messages_on_every_key_a_credential_allows_are_dropped_and_the
     assert answers and all(isinstance(a, dict) for a in answers)
     assert any(a.get("ok") is False for a in answers)          # refused, with a reason
     assert all(pid_alive(pid) for pid in info["pids"].values())
+
+
+@pytest.mark.slow
+def test_a_kill_9_of_the_launcher_ends_the_run_cleanly_and_leaves_no_process(tmp_path):
+    run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "1")
+    try:
+        info = run.wait_running()
+        run.wait_until_virtual(0.5)
+        run.proc.kill()                                   # kill -9 of axebot up
+        run.proc.wait()
+        pids = info["pids"]
+        assert wait_for(lambda: not any(pid_alive(pid) for pid in pids.values()), 60), \
+            {role: pid for role, pid in pids.items() if pid_alive(pid)}
+        failure = json.loads((run.run_dir / "failure.json").read_text())
+        assert failure["role"] == "launcher" and failure["run_goes_on"] is False and failure["t_virtual_s"] > 0.5
+        stats = json.loads((run.run_dir / "hub_stats.json").read_text())
+        assert stats["ended_by"] == "stopped"
+        assert json.loads((run.run_dir / "run.json").read_text())["state"] == "stopped"
+    finally:
+        run.close()
