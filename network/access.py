@@ -93,14 +93,14 @@ def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = (), 
             _rule(f"{role}-answers", "ingress", ["put"], [f"{prefix}/{role}/done"]),
             _rule(f"{role}-declares", "ingress", ["declare_subscriber"], [f"{prefix}/{role}/grant"]),
             _rule(f"{role}-serves", "ingress", ["declare_queryable", "reply"], [f"{prefix}/{role}/status"]),
-            _rule(f"{role}-alive", "ingress", ["liveliness_token"], [f"{prefix}/alive/{role}"]),
-            _rule(f"{role}-watches-hub", "ingress", ["declare_liveliness_subscriber"], [f"{prefix}/alive/hub"]),
+            _rule(f"{role}-alive", "ingress", ["liveliness_token"], [f"{prefix}/alive/{role}/*"]),
+            _rule(f"{role}-watches-hub", "ingress", ["declare_liveliness_subscriber"], [f"{prefix}/alive/hub/*"]),
             _rule(f"{role}-granted", "egress", ["put"], [f"{prefix}/{role}/grant"]),
             # a declared publisher sends only while it knows of a subscriber (write-side filtering)
             _rule(f"{role}-heard", "egress", ["declare_subscriber"], [f"{prefix}/*/done"]),
             # `axebot status` asks every role at once (`*/status`): the query reaches each node
             _rule(f"{role}-asked", "egress", ["query"], [f"{prefix}/*/status"]),
-            _rule(f"{role}-sees-hub", "egress", ["liveliness_token"], [f"{prefix}/alive/hub"]),
+            _rule(f"{role}-sees-hub", "egress", ["liveliness_token"], [f"{prefix}/alive/hub/*"]),
         ]
         rules += mine
         policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in mine], "subjects": [role]})
@@ -109,8 +109,8 @@ def acl(prefix: str, nodes: tuple[str, ...], input_roles: tuple[str, ...] = (), 
     tools = [
         _rule("tools-ask", "ingress", ["query"], asks),
         _rule("tools-hear", "egress", ["reply", "declare_queryable"], asks),
-        _rule("tools-watch", "ingress", ["declare_liveliness_subscriber", "liveliness_query"], [f"{prefix}/alive/*"]),
-        _rule("tools-see", "egress", ["liveliness_token"], [f"{prefix}/alive/*"]),
+        _rule("tools-watch", "ingress", ["declare_liveliness_subscriber", "liveliness_query"], [f"{prefix}/alive/*/*"]),
+        _rule("tools-see", "egress", ["liveliness_token"], [f"{prefix}/alive/*/*"]),
     ]
     rules += tools
     policies.append({"id": "tools-policy", "rules": [r["id"] for r in tools], "subjects": [TOOLS]})

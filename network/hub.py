@@ -420,7 +420,8 @@ def main(argv: list[str] | None = None) -> int:
     token = hub = None
     launcher_gone = watch_launcher(args.run_dir, stopping)
     try:
-        token = session.liveliness().declare_token(keys.alive(args.key_prefix, "hub"))  # kept: dropping undeclares
+        # kept: dropping undeclares
+        token = session.liveliness().declare_token(keys.alive_token(args.key_prefix, "hub", str(session.info.zid())))
         hub = Hub(HubOptions.from_args(args), session, stopping)
         code = hub.run()
         if launcher_gone.is_set():

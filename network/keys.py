@@ -8,8 +8,21 @@ def prefix(run_id: str) -> str:
 
 
 def alive(prefix_: str, role: str) -> str:
-    """Liveliness token a process holds while it is ready."""
-    return f"{prefix_}/alive/{role}"
+    """The liveliness tokens of ``role`` (``*``: of every role), to watch or ask for."""
+    return f"{prefix_}/alive/{role}/*"
+
+
+def alive_token(prefix_: str, role: str, session_id: str) -> str:
+    """The liveliness token a process holds while it is ready: one key per Zenoh session,
+    so a second session of the same role is a token of its own, never the same one (Zenoh
+    tells a watcher a key is gone only when its last token goes)."""
+    return f"{prefix_}/alive/{role}/{session_id}"
+
+
+def alive_role(key: str) -> tuple[str, str]:
+    """``(role, session id)`` of a liveliness token's key."""
+    *_, role, session_id = str(key).split("/")
+    return role, session_id
 
 
 def grant(prefix_: str, role: str) -> str:

@@ -87,8 +87,9 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
         session.liveliness().declare_subscriber(
             keys.alive(prefix, "hub"),
             lambda s: hub_gone.set() if s.kind == zenoh.SampleKind.DELETE else None)
-        token = session.liveliness().declare_token(keys.alive(prefix, role))  # undeclared when dropped
-        log.info("ready: %s", keys.alive(prefix, role))
+        token_key = keys.alive_token(prefix, role, str(session.info.zid()))
+        token = session.liveliness().declare_token(token_key)  # undeclared when dropped
+        log.info("ready: %s", token_key)
         t_ns = 0
         profile = WallProfile()      # where this process's wall time goes (benchmarks/bench_network.py)
         while not stopping.is_set():

@@ -14,7 +14,7 @@ from typing import Any
 
 import zenoh
 
-from network import access
+from network import access, keys
 from network.errors import UserError
 from network.process import ROUTER_ENV, client_config_for
 from network.runs import RunInfo
@@ -41,5 +41,5 @@ def ask(session: zenoh.Session, selector: str, payload: bytes | None = None) -> 
 
 
 def alive_roles(session: zenoh.Session, selector: str) -> set[str]:
-    return {str(r.ok.key_expr).rsplit("/", 1)[-1]
+    return {keys.alive_role(r.ok.key_expr)[0]
             for r in session.liveliness().get(selector, timeout=QUERY_TIMEOUT_S) if r.ok is not None}

@@ -442,3 +442,28 @@ def test_a_kill_9_of_the_launcher_ends_the_run_cleanly_and_leaves_no_process(tmp
         assert json.loads((run.run_dir / "run.json").read_text())["state"] == "stopped"
     finally:
         run.close()
+
+
+@pytest.mark.slow
+def test_a_second_liveliness_token_of_a_role_neither_hides_its_death_nor_stands_in_for_it(tmp_path):
+    import zenoh
+
+    from network import keys
+    from network.process import client_config_for
+    run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "1")
+    try:
+        info = run.wait_running()
+        run.wait_until_virtual(0.5)
+        # a second process holding the psoc's own credential declares the psoc's token
+        with zenoh.open(client_config_for(run.run_dir, info["router"], "psoc")) as impostor:
+            token = impostor.liveliness().declare_token(
+                keys.alive_token(info["key_prefix"], "psoc", str(impostor.info.zid())))
+            os.kill(info["pids"]["psoc"], signal.SIGKILL)
+            assert wait_for(lambda: "psoc" in run.status()["nodes"]["hub"]["lost_nodes"], 120)
+            lost_at = run.status()["nodes"]["hub"]["lost_nodes"]["psoc"]
+            run.wait_until_virtual(lost_at + 0.5)       # the run goes on without it, not stalled
+            token.undeclare()
+        failure = json.loads((run.run_dir / "failure.json").read_text())
+        assert failure["role"] == "psoc" and failure["run_goes_on"] is True
+    finally:
+        run.close()
