@@ -301,6 +301,12 @@ class _Robot:
         return name if self.k == 1 else f"robot{self.k}/{name}"
 
 
+def streamable(scenario: dict[str, Any]) -> bool:
+    """Whether a run's files are what this stream draws: the AxeBot's (its ``[plant]``
+    tables, PSoC and NetPC files). A run of another network has no recording."""
+    return isinstance(scenario.get("plant"), dict)
+
+
 class RunStream:
     """The messages of one run directory; :meth:`poll` returns what its files have
     gained since the last call, in virtual-time order within one poll.

@@ -1,0 +1,1 @@
+"""The diffbot's world: a differential-drive plant (model.py) and its participant."""
