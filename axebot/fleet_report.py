@@ -42,7 +42,7 @@ def summarise_fleet(run_dir: Path, scenario: dict[str, Any], plot: bool,
     """``report.summarise`` of a fleet's run (see the module doc)."""
     n = robot_count(scenario)
     runs = [robot_run(run_dir, scenario, k) for k in range(1, n + 1)]
-    radius = plant_params.read(section(scenario, "plant")).body.rim_radius
+    radius = _rim_radius(scenario)
     contacts = recorded_contacts(run_dir, n)
     robots = []
     for k, run in enumerate(runs, 1):
@@ -73,6 +73,18 @@ def summarise_fleet(run_dir: Path, scenario: dict[str, Any], plot: bool,
     return summary
 
 
+def _rim_radius(scenario: dict[str, Any]) -> float | None:
+    """The robots' rim radius, from the AxeBot plant's ``[plant]`` tables; None for a world
+    without them (another network's), whose summary then has no rim gaps or walls."""
+    return plant_params.read(section(scenario, "plant")).body.rim_radius if "plant" in scenario else None
+
+
+def _walls(scenario: dict[str, Any]) -> list[list[tuple[float, float]]]:
+    if "plant" not in scenario:
+        return []
+    return [[tuple(p) for p in polygon] for polygon in plant_params.read(section(scenario, "plant")).arena.walls]
+
+
 def recorded_contacts(run_dir: Path, n: int) -> list[int] | None:
     """Each robot's ``robot_contacts`` from the plant's ``fleet.json``; None without one."""
     try:
@@ -97,10 +109,12 @@ def _gaps(rows: tuple[dict[str, float], ...], radius: float):
 
 
 def closest_rims(truths: list[list[dict[str, float]]],
-                 radius: float) -> tuple[float | None, int | None, list[int] | None]:
+                 radius: float | None) -> tuple[float | None, int | None, list[int] | None]:
     """``(gap_m, t_ns, [i, j])``: the smallest rim gap of any two robots over the rows, the
-    first instant it was reached and the pair; Nones without rows."""
+    first instant it was reached and the pair; Nones without rows or without a radius."""
     best: tuple[float | None, int | None, list[int] | None] = (None, None, None)
+    if radius is None:
+        return best
     for rows in _rows_at_once(truths):
         for gap, pair in _gaps(rows, radius):
             if best[0] is None or gap < best[0]:
@@ -108,8 +122,11 @@ def closest_rims(truths: list[list[dict[str, float]]],
     return best
 
 
-def touching_rows(truths: list[list[dict[str, float]]], radius: float) -> int:
-    """Ground-truth instants at which some two rims touch or overlap (gap <= 0)."""
+def touching_rows(truths: list[list[dict[str, float]]], radius: float | None) -> int | None:
+    """Ground-truth instants at which some two rims touch or overlap (gap <= 0); None
+    without a radius."""
+    if radius is None:
+        return None
     return sum(any(gap <= 0.0 for gap, _ in _gaps(rows, radius)) for rows in _rows_at_once(truths))
 
 
@@ -153,7 +170,7 @@ def gap_words(gap_m: float) -> str:
     return f"closest rims {gap_m * 100:.2f} cm apart" if gap_m > 0.0 else "rims touched"
 
 
-def plot_fleet(run_dir: Path, scenario: dict[str, Any], runs: list[RobotRun], radius: float) -> Path:
+def plot_fleet(run_dir: Path, scenario: dict[str, Any], runs: list[RobotRun], radius: float | None) -> Path:
     import matplotlib.pyplot as plt
 
     fig = arena_figure(scenario, runs, radius)
@@ -163,7 +180,7 @@ def plot_fleet(run_dir: Path, scenario: dict[str, Any], runs: list[RobotRun], ra
     return output
 
 
-def arena_figure(scenario: dict[str, Any], runs: list[RobotRun], radius: float):
+def arena_figure(scenario: dict[str, Any], runs: list[RobotRun], radius: float | None):
     """The arena from above: walls, each robot's ground-truth path (its odometry dashed),
     its start (a circle) and its goals (stars), and the rims where two came closest."""
     import matplotlib
@@ -173,7 +190,7 @@ def arena_figure(scenario: dict[str, Any], runs: list[RobotRun], radius: float):
     from matplotlib.patches import Circle
 
     fig, ax = plt.subplots(figsize=(7, 7))
-    walls = [[tuple(p) for p in polygon] for polygon in plant_params.read(section(scenario, "plant")).arena.walls]
+    walls = _walls(scenario)
     for points in walls:
         closed = points + points[:1] if len(points) > 2 else points
         ax.plot([p[0] for p in closed], [p[1] for p in closed], color="0.3", lw=2)

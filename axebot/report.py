@@ -150,7 +150,8 @@ def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotR
     (``network.fleet.robot_dir``), its mission steps and the CLI's commands for it."""
     files = robot_dir(run_dir, robot)
     truth = read_csv(files / "ground_truth.csv")
-    telemetry = read_csv(files / "telemetry.csv")
+    # a network whose goal node keeps no telemetry.csv (the AxeBot's NetPC does) has no odometry here
+    telemetry = read_csv(files / "telemetry.csv") if (files / "telemetry.csv").exists() else []
     gt = {k: truth[-1][k] for k in POSE_KEYS} if truth else None
     odo = {k: telemetry[-1][o] for k, o in zip(POSE_KEYS, ODO_KEYS)} if telemetry else None
     end_s = truth[-1]["t_ns"] / 1e9 if truth else 0.0
