@@ -206,8 +206,10 @@ def test_a_cli_goal_shows_in_status_and_replays_byte_identically(tmp_path):
         assert status["nodes"]["board"]["mode"] == "running" and status["nodes"]["board"]["watchdog_trips"] == 0
         text = axebot("status", "--run-dir", str(run.run_dir))
         assert text.returncode == 0, text.stderr
-        assert "ground truth  x=+0.5" in text.stdout and "board         mode running" in text.stdout
-        assert "WheelSetpoint" in text.stdout and "host          goal (0.5, -0.3, -1)" in text.stdout
+        for line in ("  ground truth  x=+0.", "  odometry      x=+0.", "  goal          x=+0.500 m  y=-0.300 m  theta=-1.000 rad",
+                     "  board         mode running", "  wheel_left ", "0x100  WheelSetpoint",
+                     "  host          goal (0.5, -0.3, -1)"):
+            assert line in text.stdout, text.stdout
         code, _, err = run.interrupt()
         assert code == 128 + signal.SIGINT, err
     finally:
