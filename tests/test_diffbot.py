@@ -14,8 +14,10 @@ from pathlib import Path
 import pytest
 
 from network import scenario as scenarios
+from network.errors import ConfigError
 from network.window import CAN, READ, READING, SIGNAL, Envelope
 from nodes.diffbot.frames import CODEC, DBC
+from nodes.diffbot.host import DiffbotHost, go_to_goal
 from nodes.diffbot.motor_board import MotorBoard
 from plant.diffbot.model import DiffDrive, DiffDriveParams
 from tests.netutil import LiveRun, axebot
@@ -68,6 +70,34 @@ def test_opposite_duties_turn_on_the_spot_and_the_step_grid_not_the_calls_sets_t
         b.advance_to(t)
     assert a.pose() == b.pose() and a.theta > 1.0
     assert math.hypot(a.x, a.y) < 1e-12                   # a spin moves the centre nowhere
+
+
+# ------------------------------------------------------------------ the host's controller
+def test_the_polar_law_drives_at_a_goal_ahead_and_backs_onto_one_behind():
+    gains = {"k_rho": 3.0, "k_alpha": 8.0, "k_beta": -1.5}
+    v, omega = go_to_goal((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), False, gains)
+    assert (v, omega) == (3.0, 0.0)
+    v, omega = go_to_goal((0.0, 0.0, 0.0), (-1.0, 0.0, 0.0), True, gains)
+    assert v == -3.0 and omega == pytest.approx(0.0, abs=1e-12)
+    v, omega = go_to_goal((0.0, 0.0, 0.0), (1.0, 1.0, 0.0), False, gains)   # goal to the left: turn left
+    alpha = math.pi / 4
+    assert v == pytest.approx(3 * math.sqrt(2)) and omega == pytest.approx(8 * alpha - 1.5 * (-alpha))
+
+
+def test_the_host_refuses_gains_the_law_is_unstable_for_and_goals_it_cannot_take():
+    scenario = _scenario()
+    scenario["diffbot"]["host"]["k_beta"] = 1.5
+    with pytest.raises(ConfigError, match="k_beta < 0"):
+        DiffbotHost.check_scenario(scenario)
+    host = DiffbotHost(scenario=_scenario(), run_dir=None)
+    with pytest.raises(ValueError, match="maximum"):
+        host.external_input(0, {"cmd": "goal", "x_m": 1000.0, "y_m": 0.0, "theta_rad": 0.0})
+    with pytest.raises(ValueError, match="known: goal"):
+        host.external_input(0, {"cmd": "stop"})
+    assert host.external_input(5, {"cmd": "goal", "x_m": -1, "y_m": 0, "theta_rad": 0.5}) == \
+        {"cmd": "goal", "goal": [-1.0, 0.0, 0.5]}
+    assert host.backwards and host.goal == (-1.0, 0.0, 0.5)     # behind the robot at the origin
+    host.close()
 
 
 # ------------------------------------------------------------------ the motor board's watchdog
@@ -167,15 +197,20 @@ def test_cantools_decodes_every_frame_of_the_can_log(tmp_path):
     assert "Unknown frame" not in out.stdout
 
 
-def test_a_fleet_of_two_runs_inline_each_robot_in_its_own_folder(tmp_path):
-    _up(tmp_path / "run", "--robots", "2", duration="6")
+def test_a_fleet_of_two_runs_inline_each_robot_to_its_own_goal_in_its_own_folder(tmp_path):
+    # robot 1 (started at x = -0.25 m) takes diffbot_point's goal; robot 2 (x = +0.25 m) one behind it
+    pair = tmp_path / "pair.toml"
+    pair.write_text('include = ["diffbot_point.toml"]\n[[mission]]\nat_s = 0.5\ngoal = [-0.75, -0.4, -0.3]\nrobot = 2\n')
+    out = axebot("up", "--scenario", str(pair), "--robots", "2", "--inline", "--duration", "7", "--speed", "max",
+                 "--json", "--run-dir", str(tmp_path / "run"), timeout=300)
+    assert out.returncode == 0, out.stderr
     run = tmp_path / "run"
-    # robot 1 (started at x = -0.25 m) takes the scenario's goal; robot 2 has none and holds its start
-    dpos, dtheta = _errors(_last_truth(run / "ground_truth.csv"), GOAL)
-    assert dpos < 0.01 and dtheta < 0.02
-    second = _last_truth(run / "robot2" / "ground_truth.csv")
-    assert math.hypot(second["x_m"] - 0.25, second["y_m"]) < 1e-3 and abs(second["theta_rad"]) < 1e-3
-    assert (run / "robot2" / "telemetry.csv").exists()
+    for truth, goal in ((run / "ground_truth.csv", GOAL), (run / "robot2" / "ground_truth.csv", (-0.75, -0.4, -0.3))):
+        dpos, dtheta = _errors(_last_truth(truth), goal)
+        assert dpos < 0.01 and dtheta < 0.02, truth
+    summary = json.loads(out.stdout)
+    assert [r["robot"] for r in summary["robots"]] == [1, 2] and summary["fleet"]["min_rim_gap_m"] is None
+    assert (run / "robot2" / "telemetry.csv").exists() and (run / "robot2" / "can.log").exists()
 
 
 @pytest.mark.slow
