@@ -171,7 +171,8 @@ def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotR
         goal = command[1]
         summary["goal"] = goal
         summary["position_error_m"] = math.hypot(gt["x_m"] - goal["x_m"], gt["y_m"] - goal["y_m"])
-        summary["orientation_error_rad"] = abs(gt["theta_rad"] - goal["theta_rad"])
+        # the heading's error modulo a turn: a robot at -3.2 rad has a goal of +3.0 rad 0.08 rad away
+        summary["orientation_error_rad"] = abs(math.remainder(gt["theta_rad"] - goal["theta_rad"], 2 * math.pi))
     elif command and command[0] == "trajectory" and t0 is not None:
         reference = (command[1], t0)
         transient = float(scenario.get("report", {}).get("transient_s", DEFAULT_TRANSIENT_S))

@@ -169,7 +169,7 @@ def _up(run_dir: Path, *args: str, inline: bool = True, duration: str = "6") -> 
 def test_inline_run_reaches_the_goal_and_its_summary_says_so(tmp_path):
     out = _up(tmp_path / "run", "--json")
     summary = json.loads(out.stdout)
-    # measured: 5.2 mm and 0.0064 rad (the host stops within 5 mm and 0.01 rad by odometry)
+    # measured: 4.2 mm and 0.0097 rad (the host stops within 5 mm and 0.01 rad by odometry)
     dpos, dtheta = _errors(_last_truth(tmp_path / "run" / "ground_truth.csv"), GOAL)
     assert dpos < 0.01 and dtheta < 0.02
     assert summary["position_error_m"] == pytest.approx(dpos, abs=1e-4)
@@ -181,6 +181,21 @@ def test_inline_run_reaches_the_goal_and_its_summary_says_so(tmp_path):
     late = stats["delivery_lateness"]
     assert {k: v["max_ns"] for k, v in late.items()} == dict.fromkeys(late, 0), late
     assert late["sensor_sample"]["deliveries"] > 6 * 400 and late["actuation"]["deliveries"] > 100
+
+
+def test_a_goal_behind_is_backed_onto_and_its_heading_across_pi_is_met_modulo_a_turn(tmp_path):
+    behind = tmp_path / "behind.toml"
+    behind.write_text('include = ["base/diffbot.toml"]\n[[mission]]\nat_s = 0.1\ngoal = [-0.75, 0.5, 3.0]\n')
+    out = axebot("up", "--scenario", str(behind), "--inline", "--duration", "7", "--speed", "max", "--json",
+                 "--run-dir", str(tmp_path / "run"), timeout=300)
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "run" / "ground_truth.csv", newline="") as f:
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    assert min(r["v_mps"] for r in rows) < -0.3 and max(r["v_mps"] for r in rows) < 0.05   # backwards all the way
+    # measured: 3.9 mm, 0.0107 rad; the heading came round through -pi (theta -3.27 rad is 3.0 rad)
+    dpos, dtheta = _errors(rows[-1], (-0.75, 0.5, 3.0))
+    assert dpos < 0.01 and dtheta < 0.02 and rows[-1]["theta_rad"] < -math.pi
+    assert json.loads(out.stdout)["orientation_error_rad"] == pytest.approx(dtheta, abs=1e-5)
 
 
 def test_cantools_decodes_every_frame_of_the_can_log(tmp_path):

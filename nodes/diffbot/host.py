@@ -22,7 +22,9 @@ and the goal's heading turned by pi and v negated, as the book describes. The co
 scaled down as a whole (v and omega together, so the path keeps its curvature) until both
 wheels are within ``max_wheel_radps``. Within ``position_tolerance_m`` and
 ``heading_tolerance_rad`` of the goal the robot stops (the law's alpha is undefined at
-rho = 0); inside the position tolerance with the heading off, it turns on the spot.
+rho = 0); inside the position tolerance with the heading off, it turns on the spot
+(omega = k_turn times the heading error), and it corrects again once it is off by twice
+either tolerance.
 
 It writes ``telemetry.csv`` (the odometry it received, world frame) into its robot's folder.
 """
@@ -46,7 +48,7 @@ from network.window import CAN, INPUT, NEVER_NS, REPLY, Envelope, Step
 from nodes.diffbot.frames import CODEC, MODES, clamp_signal
 from plant.diffbot.model import diffbot_table, numbers
 
-HOST_KEYS = ("control_period_ms", "k_rho", "k_alpha", "k_beta", "max_wheel_radps", "position_tolerance_m",
+HOST_KEYS = ("control_period_ms", "k_rho", "k_alpha", "k_beta", "k_turn", "max_wheel_radps", "position_tolerance_m",
              "heading_tolerance_rad", "wheel_radius", "track_width")
 MISSION_KEYS = ("at_s", "goal", "robot")          # robot: network.fleet checks it
 GOAL_FIELDS = ("x_m", "y_m", "theta_rad")
@@ -231,12 +233,12 @@ class DiffbotHost(Participant):
         near = distance < cfg["position_tolerance_m"]
         if near and abs(heading_error) < cfg["heading_tolerance_rad"]:
             self.reached = True
-        elif distance > 2 * cfg["position_tolerance_m"]:
-            self.reached = False
+        elif distance > 2 * cfg["position_tolerance_m"] or abs(heading_error) > 2 * cfg["heading_tolerance_rad"]:
+            self.reached = False                     # pushed off, or coasted past the heading: correct again
         if self.reached:
             return 0.0, 0.0
         if near:                                     # alpha is undefined at the goal: turn on the spot
-            return 0.0, cfg["k_alpha"] * heading_error
+            return 0.0, cfg["k_turn"] * heading_error
         return go_to_goal(pose, goal, self.backwards, cfg)
 
     def _receive(self, env: Envelope) -> None:
