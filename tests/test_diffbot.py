@@ -228,6 +228,13 @@ def test_a_fleet_of_two_runs_inline_each_robot_to_its_own_goal_in_its_own_folder
     assert (run / "robot2" / "telemetry.csv").exists() and (run / "robot2" / "can.log").exists()
 
 
+def test_foxglove_is_refused_in_one_line_for_a_network_it_cannot_draw(tmp_path):
+    out = axebot("up", "--scenario", "diffbot_point", "--foxglove", "0", "--duration", "1",
+                 "--run-dir", str(tmp_path / "run"))
+    assert out.returncode == 2 and "network diffbot has none of them" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
+
+
 @pytest.mark.slow
 def test_inline_and_distributed_runs_write_the_same_bytes(tmp_path):
     _up(tmp_path / "inline", duration="3")
