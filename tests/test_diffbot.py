@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from nodes.diffbot.frames import CODEC, DBC
 from nodes.diffbot.host import DiffbotHost, go_to_goal
 from nodes.diffbot.motor_board import MotorBoard
 from plant.diffbot.model import DiffDrive, DiffDriveParams
-from tests.netutil import LiveRun, axebot
+from tests.netutil import LiveRun, axebot, wait_for
 
 GOAL = (1.5, 1.0, 1.57)          # diffbot_point.toml's mission
 COMPARED = ("can.log", "ground_truth.csv", "telemetry.csv")
@@ -277,3 +278,36 @@ def test_a_cli_goal_shows_in_status_and_replays_byte_identically(tmp_path):
     assert out.returncode == 0, out.stderr
     for name in COMPARED:
         assert (tmp_path / "orig" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("role, first_s, last_s", [("host", 0.080, 0.111), ("board", 0.0, 0.0)])
+def test_a_dead_host_trips_the_watchdog_and_a_dead_board_leaves_its_pwm_at_0(tmp_path, role, first_s, last_s):
+    """kill -9 mid-run, the run goes on: without the host's set-points the board's watchdog
+    drives both PWMs to 0 100 to 111 ms (its timeout and its task's period) after the last
+    set-point, which came up to one 20 ms host period before the death; a dead board's pins
+    go to 0 at its death (outputs_when_lost). The world shows it either way."""
+    run = LiveRun(tmp_path / "run", "--scenario", "diffbot_point", "--speed", "max", "--duration", "3")
+    try:
+        info = run.wait_running()
+        run.wait_until_virtual(1.0)                 # driving to the goal
+        os.kill(info["pids"][role], signal.SIGKILL)
+        failure = tmp_path / "run" / "failure.json"
+        assert wait_for(failure.exists, 30)
+        out, err = run.proc.communicate(timeout=240)
+        assert run.proc.returncode == 0, err
+        assert f"went on without {role}" in out + err
+    finally:
+        run.close()
+    t_death = json.loads(failure.read_text())["t_virtual_s"]
+    with open(tmp_path / "run" / "ground_truth.csv", newline="") as f:
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    assert rows[-1]["t_ns"] == 3e9 and 1.0 <= t_death < 2.5
+    duties = [(r["t_ns"] / 1e9 - t_death, r["duty_left"], r["duty_right"]) for r in rows if r["t_ns"] / 1e9 >= t_death]
+    driving = [dt for dt, left, right in duties if (left, right) != (0.0, 0.0)]
+    stopped = [dt for dt, left, right in duties if (left, right) == (0.0, 0.0)]
+    assert stopped and (not driving or max(driving) < min(stopped)) and stopped[-1] == duties[-1][0]
+    assert first_s <= (max(driving) if driving else 0.0) and min(stopped) <= last_s + 0.01   # 10 ms rows
+    moving = [r for r in rows if abs(r["t_ns"] / 1e9 - t_death) < 0.01]
+    assert moving[0]["v_mps"] > 0.3                 # it was driving when it died
+    assert all(abs(r["v_mps"]) < 0.01 for r in rows if r["t_ns"] / 1e9 > t_death + last_s + 1.0)
