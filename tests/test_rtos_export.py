@@ -2,10 +2,12 @@
 
 import io
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from vcd.reader import TokenKind, tokenize
 
 from nodes.psoc import TRACE_FILE
@@ -196,27 +198,38 @@ def test_vcd_idle_running_follows_the_idle_task():
     assert [(t, int(v)) for t, v in changes["tasks.work.running"]] == [(0, 0), (305, 1), (700, 0)]
 
 
-def test_the_shipped_gtkw_opens_a_firmware_trace_with_every_name_and_the_tasks_grouped(tmp_path):
+FIRMWARE_TASKS = ["kinematic", "motor", "distance", "compass", "accelerometer", "uart", "idle"]
+
+
+@pytest.fixture(scope="module")
+def firmware_vcd(tmp_path_factory) -> Path:
+    """0.3 s of the built-in firmware, exported by `axebot trace --format vcd`: the run dir."""
+    from axebot import Simulation, load_scenario
+
+    run_dir = tmp_path_factory.mktemp("vcd") / "run"
+    with Simulation(load_scenario("idle", run={"duration_s": 0.3}), run_dir=run_dir) as sim:
+        sim.run()
+    done = run_trace_cli(str(run_dir), "--format", "vcd")
+    assert done.returncode == 0, done.stderr
+    assert "gtkwave" in done.stderr
+    return run_dir
+
+
+def test_the_shipped_gtkw_opens_a_firmware_trace_with_every_name_and_the_tasks_grouped(firmware_vcd):
     """The save file in the package is the one `axebot trace --format vcd` writes for the
     built-in firmware, and every signal it names is a variable of that VCD."""
     from importlib.resources import files
 
-    from axebot import Simulation, load_scenario
-
-    with Simulation(load_scenario("idle", run={"duration_s": 0.3}), run_dir=tmp_path / "run") as sim:
-        sim.run()
-    done = run_trace_cli(str(tmp_path / "run"), "--format", "vcd")
-    assert done.returncode == 0, done.stderr
-    assert "gtkwave" in done.stderr
-    written = (tmp_path / "run" / "psoc_trace.gtkw").read_text()
+    written = (firmware_vcd / "psoc_trace.gtkw").read_text()
     assert written == files("axebot.views").joinpath("psoc_trace.gtkw").read_text()
-    changes = read_vcd((tmp_path / "run" / "psoc_trace.vcd").read_text())
+    changes = read_vcd((firmware_vcd / "psoc_trace.vcd").read_text())
     names = [line for line in written.splitlines() if line and line[0] not in "[*@-"]
     assert names and set(names) <= set(changes), set(names) - set(changes)
-    tasks = ["kinematic", "motor", "distance", "compass", "accelerometer", "uart", "idle"]
+    tasks = FIRMWARE_TASKS
     groups = [line[1:] for line in written.splitlines() if line.startswith("-")]
     assert groups[:2] == ["tasks", "kinematic"] and all(t in groups for t in tasks)
-    # each task's group opens closed (GTKWave's TR_CLOSED on its begin, TR_COLLAPSED too on its end)
+    # each task's group opens closed (GTKWave's TR_CLOSED on its begin, TR_COLLAPSED too on its end;
+    # the next test has GTKWave itself say so)
     lines = written.splitlines()
     flags: dict[str, list[str]] = {}       # a group's name: the flag lines before its begin and its end
     for before, line in zip(lines, lines[1:]):
@@ -227,3 +240,32 @@ def test_the_shipped_gtkw_opens_a_firmware_trace_with_every_name_and_the_tasks_g
     # 200 pixels show 2**26 ns (67 ms): about 130 ms in a 400-pixel wave pane
     assert lines[1].startswith("*-26.000000 ")
     assert len(changes["tasks.idle.running"]) > 10        # idle runs between the firmware's jobs
+
+
+GTKWAVE_PROBE = """
+set out [open {OUT_PATH} w]
+puts $out "[gtkwave::getWindowStartTime] [gtkwave::getWindowEndTime]"
+puts $out "[gtkwave::getVisibleNumTraces] [gtkwave::getTotalNumTraces]"
+close $out
+gtkwave::/File/Quit
+"""
+
+
+@pytest.mark.slow
+def test_gtkwave_itself_opens_the_trace_at_about_130_ms_with_each_tasks_group_closed(firmware_vcd, tmp_path):
+    """GTKWave 3.3 under a virtual display, asked through its Tcl interface what it shows
+    after loading the VCD with the shipped save file."""
+    gtkwave, xvfb_run = shutil.which("gtkwave"), shutil.which("xvfb-run")
+    if gtkwave is None or xvfb_run is None:
+        pytest.skip("no gtkwave or xvfb-run here (apt-get install -y gtkwave xvfb xauth)")
+    script, said = tmp_path / "probe.tcl", tmp_path / "probe.out"
+    script.write_text(GTKWAVE_PROBE.replace("OUT_PATH", str(said)))
+    done = subprocess.run([xvfb_run, "-a", gtkwave, "-S", str(script), str(firmware_vcd / "psoc_trace.vcd"),
+                           str(firmware_vcd / "psoc_trace.gtkw")], capture_output=True, text=True, timeout=300)
+    assert said.exists(), done.stdout + done.stderr
+    (start, end), (visible, total) = [map(int, line.split()) for line in said.read_text().splitlines()]
+    # 2**26 ns per 200 pixels: 134 ms in the 400-pixel pane of GTKWave's own window (the old
+    # zoom, -17, showed 262 us); a wider window shows more, never under 67 ms
+    assert start == 0 and 67_000_000 < end < 400_000_000, (start, end)
+    # a closed group shows its name only: its three traces and its end marker are hidden
+    assert visible == total - 4 * len(FIRMWARE_TASKS), (visible, total)
