@@ -185,6 +185,7 @@ def test_step_is_second_order_on_smooth_physics():
     assert errors[0] / errors[1] > 3.5
 
 
+@pytest.mark.slow                  # 6 s at 50 us, twice: 240 000 reference steps, 3-10 s
 def test_1ms_step_against_a_50us_reference():
     """With every default term (Coulomb zones, gear direction: non-smooth, first order)
     the 1 ms step stays within 3 mm and 10 mrad over 6 s of hard duty changes."""

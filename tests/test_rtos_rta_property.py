@@ -13,11 +13,14 @@ Timer-ISR + binary-semaphore periodic tasks, as ``axebot schedule`` builds them:
 
 import math
 
+import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from nodes.rtos.analysis import analyse
 from nodes.rtos.taskset import analyse_taskset, parse_taskset, run_taskset
+
+pytestmark = pytest.mark.slow      # hundreds of kernel runs: 5-10 s (tests/conftest.py)
 
 PERIODS_MS = [2, 3, 4, 5, 6, 8, 10, 12]
 SETTINGS = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
