@@ -20,6 +20,7 @@ import msgpack
 from axebot import networks
 from network import keys, runs, topology as topologies
 from network.errors import UserError
+from network.participant import Participant
 from network.rounding import rounded
 from network.run_client import QUERY_TIMEOUT_S, alive_roles, ask, connect
 
@@ -49,10 +50,10 @@ def parse_number(text: str, label: str, unit: str) -> float:
 
 
 def run_goal(args: argparse.Namespace) -> int:
-    from nodes.netpc.goals import validate_goal    # the DBC's limits: not needed by status
-    goal = validate_goal(parse_number(args.x, "x", "m"), parse_number(args.y, "y", "m"),
-                         parse_number(args.theta, "theta", "rad"))
+    numbers = (parse_number(args.x, "x", "m"), parse_number(args.y, "y", "m"), parse_number(args.theta, "theta", "rad"))
+    Participant.validate_goal(*numbers)                  # finite numbers, before a run is even looked for
     info = runs.find_live_run(args.run_dir)
+    goal = goal_type(info).validate_goal(*numbers)       # the goal node's own limits (the AxeBot's: its DBC)
     robot = checked_robot(info, args.robot)
     with connect(info) as session:
         answer = send_goal(session, info, goal, robot)
@@ -75,6 +76,12 @@ def checked_robot(info: runs.RunInfo, robot: int | None) -> int:
         raise UserError(f"--robot {robot}: run {info.run_id} has " +
                         ("one robot (1)" if n == 1 else f"robots 1..{n}"))
     return 1 if robot is None else robot
+
+
+def goal_type(info: runs.RunInfo):
+    """The node type that takes the run's goals (its class checks them)."""
+    net = networks.of_run(info.run_dir)
+    return net.node(net.split(goal_role(info))[0]).cls
 
 
 def goal_role(info: runs.RunInfo, robot: int = 1) -> str:

@@ -57,12 +57,12 @@ from urllib.parse import parse_qs, urlsplit
 
 import msgpack
 
+from axebot.client import goal_type
 from axebot.fleet_status import robot_status
 from axebot.status_feed import StatusFeed
 from network import fleet
 from network.access import CREDENTIALS_DIR, private_folder, write_private
 from network.errors import UserError
-from nodes.netpc.goals import validate_goal
 
 log = logging.getLogger(__name__)
 
@@ -442,7 +442,7 @@ class WebView:
 
     def goal(self, body: bytes) -> dict[str, Any]:
         robot, coordinates = goal_request(body, self.robots)
-        goal = validate_goal(*coordinates)          # a number outside what GoalPose carries: 422
+        goal = goal_type(self.feed.info).validate_goal(*coordinates)   # outside what the goal node takes: 422
         answer = self.feed.send_goal(goal, robot)
         self.goals_sent += 1
         return {"ok": True, "robot": robot, "goal": dict(zip(("x_m", "y_m", "theta_rad"), goal)),

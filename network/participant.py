@@ -13,11 +13,13 @@ and which scenario tables it reads. ``docs/extending.md`` walks through writing 
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from functools import cached_property
 from pathlib import Path
 from typing import Any, ClassVar
 
+from network.errors import UserError
 from network.malformed import MalformedCount
 from network.window import Envelope, Step
 
@@ -50,6 +52,18 @@ class Participant(ABC):
     def check_scenario(cls, scenario: dict[str, Any]) -> None:
         """Refuse a scenario this type cannot run with a ConfigError naming the key, before
         any node is built (cheap checks only; building the node checks the rest)."""
+
+    @classmethod
+    def validate_goal(cls, x_m: Any, y_m: Any, theta_rad: Any) -> tuple[float, float, float]:
+        """An ``axebot goal`` for this node type, checked where it enters, before anything is
+        sent: the goal as floats, or a one-line UserError. Here: three finite numbers; a type
+        whose goals travel in a frame narrows this to what the frame carries."""
+        for label, unit, value in (("x", "m", x_m), ("y", "m", y_m), ("theta", "rad", theta_rad)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise UserError(f"goal {label}={value!r}: coordinates must be numbers in {unit}")
+            if not math.isfinite(value):
+                raise UserError(f"goal {label}={value}: coordinates must be finite numbers in {unit}")
+        return float(x_m), float(y_m), float(theta_rad)
 
     @classmethod
     def takes_input(cls) -> bool:

@@ -122,6 +122,11 @@ class NetpcAgent(Participant):
     fleet_keys = ("avoidance",)
 
     @classmethod
+    def validate_goal(cls, x_m: Any, y_m: Any, theta_rad: Any) -> tuple[float, float, float]:
+        """What the GoalPose frame carries (the DBC's ranges)."""
+        return validate_goal(x_m, y_m, theta_rad)
+
+    @classmethod
     def check_scenario(cls, scenario: dict[str, Any]) -> None:
         """The mission and the avoidance's [fleet.avoidance] keys."""
         parse_mission(scenario)
