@@ -301,12 +301,6 @@ class _Robot:
         return name if self.k == 1 else f"robot{self.k}/{name}"
 
 
-def streamable(scenario: dict[str, Any]) -> bool:
-    """Whether a run's files are what this stream draws: the AxeBot's (its ``[plant]``
-    tables, PSoC and NetPC files). A run of another network has no recording."""
-    return isinstance(scenario.get("plant"), dict)
-
-
 class RunStream:
     """The messages of one run directory; :meth:`poll` returns what its files have
     gained since the last call, in virtual-time order within one poll.
@@ -319,13 +313,20 @@ class RunStream:
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
         self.scenario = json.loads((self.run_dir / "scenario.json").read_text())
-        plant = plant_params.read(self.scenario["plant"])
-        self.walls = plant.arena.walls
-        self.rim_radius_m = plant.body.rim_radius
-        self.gp2d02 = plant.gp2d02
-        self.mount_angles = tuple(math.radians(a) for a in plant.gp2d02.mount_angles_deg)
-        from nodes.psoc.config import load_psoc_config
-        self.pwm_period = load_psoc_config(self.scenario).peripherals.pwm_period_counts
+        # the AxeBot's scene (its arena, body and GP2D02 rays) where the run has its plant; any
+        # network's poses, commands and CAN frames (by its own DBCs) from the files it wrote
+        self.scene = isinstance(self.scenario.get("plant"), dict)
+        self.walls, self.rim_radius_m, self.gp2d02, self.mount_angles = (), 0.0, None, ()
+        if self.scene:
+            plant = plant_params.read(self.scenario["plant"])
+            self.walls = plant.arena.walls
+            self.rim_radius_m = plant.body.rim_radius
+            self.gp2d02 = plant.gp2d02
+            self.mount_angles = tuple(math.radians(a) for a in plant.gp2d02.mount_angles_deg)
+        self.pwm_period = None
+        if isinstance(self.scenario.get("psoc"), dict):
+            from nodes.psoc.config import load_psoc_config
+            self.pwm_period = load_psoc_config(self.scenario).peripherals.pwm_period_counts
         self.can_epoch_ns = can_log_epoch_ns(self.scenario)
         self.codec = run_codec(self.run_dir)
         self._schemas: dict[str, tuple] = {}
@@ -341,7 +342,8 @@ class RunStream:
         out: list[Message] = []
         if not self._started:
             self._started = True
-            self._arena(self._emitter(out, self.robots[0]))
+            if self.scene:
+                self._arena(self._emitter(out, self.robots[0]))
         for r in self.robots:
             emit = self._emitter(out, r)
             self._ground_truth(r, emit, final)
@@ -457,7 +459,7 @@ class RunStream:
                 if name not in self._schemas:
                     self._schemas[name] = _can_signal_schema(self.codec, name)
                 emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), self._schemas[name])
-                if name == "Ranges":
+                if name == "Ranges" and self.mount_angles:
                     self._rays(r, emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
 
     def _rays(self, r: _Robot, emit, t: int, readings: list[int]) -> None:
@@ -526,7 +528,7 @@ class RunStream:
         self._cpu_windows(r, emit, r.cpu.event(ev))
         if ev.kind == "task_state":
             emit(ev.t_ns, f"/psoc/task/{ev.name}", _json({"task": ev.name, "state": str(ev.arg)}), TASK_STATE_SCHEMA)
-        elif ev.kind == "pin" and PWM_PIN.fullmatch(ev.name):
+        elif ev.kind == "pin" and self.pwm_period and PWM_PIN.fullmatch(ev.name):
             index = int(PWM_PIN.fullmatch(ev.name).group(1)) - 1
             r.duties[index] = ev.arg / self.pwm_period
             emit(ev.t_ns, "/psoc/pwm", _json({"duty1": r.duties[0], "duty2": r.duties[1],

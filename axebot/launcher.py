@@ -166,11 +166,6 @@ def run(args: argparse.Namespace) -> int:
                             "'-i axebot' without it")
     if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
         raise UserError(f"--foxglove {args.foxglove}: a TCP port is 0..65535 (0 picks a free one)")
-    if args.foxglove is not None:
-        from axebot.foxglove_stream import streamable
-        if not streamable(scenario):
-            raise UserError(f"--foxglove draws the AxeBot's runs (its plant, PSoC and NetPC files); network "
-                            f"{topology.name} has none of them: leave --foxglove out")
     run_id = runs.new_run_id()
     run_dir = prepare_run_dir(args.run_dir or runs.DEFAULT_RUNS_ROOT / run_id, scenario, topology)
     hosts.prepare_tls(run_dir, args)

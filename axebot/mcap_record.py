@@ -11,7 +11,6 @@ numbered in the order they first appear, and zstd compresses the same bytes the 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -23,14 +22,11 @@ PROFILE = ""          # no ROS profile: the well-known Foxglove schemas are prot
 
 def write_mcap(run_dir: Path, output: Path | None = None) -> Path | None:
     """Write ``run_dir/run.mcap`` (or ``output``); None when the run has no
-    ``scenario.json`` (nothing ran there) or is not one the stream draws (another
-    network than the AxeBot: ``foxglove_stream.streamable``)."""
+    ``scenario.json`` (nothing ran there)."""
     run_dir = Path(run_dir)
     if not (run_dir / "scenario.json").exists():
         return None
-    from axebot.foxglove_stream import RunStream, streamable
-    if not streamable(json.loads((run_dir / "scenario.json").read_text())):
-        return None
+    from axebot.foxglove_stream import RunStream
     stream = RunStream(run_dir)
     messages = stream.poll(final=True)
     output = Path(output) if output is not None else run_dir / MCAP_FILE

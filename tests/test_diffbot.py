@@ -24,6 +24,7 @@ from plant.diffbot.model import DiffDrive, DiffDriveParams
 from tests.netutil import LiveRun, axebot, wait_for
 
 GOAL = (1.5, 1.0, 1.57)          # diffbot_point.toml's mission
+DBC_NAMES = {m.name for m in CODEC.database().messages}
 COMPARED = ("can.log", "ground_truth.csv", "telemetry.csv")
 
 
@@ -176,7 +177,6 @@ def test_inline_run_reaches_the_goal_and_its_summary_says_so(tmp_path):
     assert summary["position_error_m"] == pytest.approx(dpos, abs=1e-4)
     odo, gt = summary["odometry"], summary["ground_truth"]
     assert math.hypot(odo["x_m"] - gt["x_m"], odo["y_m"] - gt["y_m"]) < 0.005    # dead reckoning vs truth
-    assert not (tmp_path / "run" / "run.mcap").exists()          # the Foxglove stream draws AxeBot runs only
     # every message at its own instant, and the reads of the world really happened
     stats = json.loads((tmp_path / "run" / "hub_stats.json").read_text())
     late = stats["delivery_lateness"]
@@ -229,11 +229,17 @@ def test_a_fleet_of_two_runs_inline_each_robot_to_its_own_goal_in_its_own_folder
     assert (run / "robot2" / "telemetry.csv").exists() and (run / "robot2" / "can.log").exists()
 
 
-def test_foxglove_is_refused_in_one_line_for_a_network_it_cannot_draw(tmp_path):
-    out = axebot("up", "--scenario", "diffbot_point", "--foxglove", "0", "--duration", "1",
-                 "--run-dir", str(tmp_path / "run"))
-    assert out.returncode == 2 and "network diffbot has none of them" in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
+def test_its_recording_has_its_poses_and_its_frames_decoded_by_its_own_dbc(tmp_path):
+    from mcap.reader import make_reader
+    _up(tmp_path / "run", duration="2")
+    with (tmp_path / "run" / "run.mcap").open("rb") as f:
+        topics = {}
+        for _, channel, message in make_reader(f).iter_messages():
+            topics.setdefault(channel.topic, []).append(message)
+    assert {"/ground_truth/pose", "/odometry/pose", "/can/frames"} <= set(topics)
+    decoded = {t for t in topics if t.startswith("/can/") and t != "/can/frames"}
+    assert decoded and all(t[len("/can/"):] in DBC_NAMES for t in decoded)
+    assert "/scene/arena" not in topics                # the AxeBot's arena and rays are the AxeBot's
 
 
 @pytest.mark.slow
