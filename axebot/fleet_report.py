@@ -29,6 +29,7 @@ from network.rounding import rounded
 from network.scenario import section
 from plant import params as plant_params
 from plant.participant import FLEET_FILE
+from network import run_files
 
 GOAL_TOLERANCE_M = 0.05
 VIEW_MARGIN_M = 0.6
@@ -66,8 +67,8 @@ def summarise_fleet(run_dir: Path, scenario: dict[str, Any], plot: bool,
         if on_plot is not None:
             on_plot(f"axebot: plotting the run into {run_dir} ...")
         summary["plots"] = [str(plot_fleet(run_dir, scenario, runs, radius))]
-    if (run_dir / "run.mcap").exists():
-        summary["recording"] = str(run_dir / "run.mcap")
+    if (run_dir / run_files.RECORDING).exists():
+        summary["recording"] = str(run_dir / run_files.RECORDING)
     summary = rounded(summary)
     summary["text"] = fleet_text(summary)
     return summary

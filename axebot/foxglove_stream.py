@@ -42,6 +42,7 @@ from nodes.rtos.analysis import is_idle_task
 from nodes.rtos.trace import TRACE_FORMAT, TraceEvent
 from plant import params as plant_params
 from plant.sensors.gp2d02 import distance_cm
+from network import run_files
 
 with warnings.catch_warnings():
     # the SDK warns about its own deprecated alias module while importing; not ours to fix
@@ -282,8 +283,8 @@ class _Robot:
         self.rays_entity = "gp2d02" if k == 1 else f"robot{k}/gp2d02"   # its rays in /scene/rays
         self.psoc = fleet.role("psoc", k)
         self.mission = fleet.robot_scenario(scenario, k).get("mission", [])
-        self.truth = _Csv(self.dir / "ground_truth.csv")
-        self.telemetry = _Csv(self.dir / "telemetry.csv")
+        self.truth = _Csv(self.dir / run_files.GROUND_TRUTH)
+        self.telemetry = _Csv(self.dir / run_files.TELEMETRY)
         self.can = _Lines(self.dir / "can.log")
         self.uart = _Lines(self.dir / "uart.log")
         self.trace_offset = 0
@@ -312,7 +313,7 @@ class RunStream:
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
-        self.scenario = json.loads((self.run_dir / "scenario.json").read_text())
+        self.scenario = json.loads((self.run_dir / run_files.SCENARIO).read_text())
         # the AxeBot's scene (its arena, body and GP2D02 rays) where the run has its plant; any
         # network's poses, commands and CAN frames (by its own DBCs) from the files it wrote
         self.scene = isinstance(self.scenario.get("plant"), dict)
@@ -515,7 +516,7 @@ class RunStream:
 
     def _run_end_ns(self) -> int | None:
         try:
-            stats = json.loads((self.run_dir / "hub_stats.json").read_text())
+            stats = json.loads((self.run_dir / run_files.HUB_STATS).read_text())
             return int(round(float(stats["t_virtual_s"]) * 1e9))
         except (OSError, ValueError, KeyError, TypeError):
             return None

@@ -22,6 +22,7 @@ from network.media import Media
 from network.rounding import rounded
 from network.scenario import check_keys, section
 from network.topology import Topology, build_all, check_types
+from network import run_files
 
 GENERIC_SECTIONS = ("name", "description", "run", "mission", "report", "replay_of", "fleet", "network")
 
@@ -55,7 +56,7 @@ class InlineRun:
                  speed: float | None = None, warn: Callable[[str], None] | None = None,
                  topology: Topology | None = None) -> None:
         run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+        (run_dir / run_files.SCENARIO).write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
         self.topology = topology or networks.of_scenario(scenario)
         self.topology.write(run_dir)
         self.run_dir = run_dir
@@ -83,7 +84,7 @@ class InlineRun:
         stats = rounded({"t_virtual_s": c.t_ns / 1e9, "ended_by": reason, "mode": "inline",
                          "real_time_factor": round(c.pacer.real_time_factor(c.t_ns), 3),
                          **c.stats(), **self.media.stats()})
-        (self.run_dir / "hub_stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        (self.run_dir / run_files.HUB_STATS).write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         return stats
 
     def close(self) -> None:

@@ -33,6 +33,7 @@ from network.liveliness import AliveRoles
 from network.conductor import run_settings
 from network.hub import parse_speed
 from network.inputs_log import INPUTS_FILE, as_scenario_steps, read_inputs
+from network import run_files
 
 HUB_MODULE = "network.hub"
 NODE_MODULE = "network.node_process"
@@ -98,8 +99,8 @@ def add_network_argument(parser: argparse.ArgumentParser) -> None:
 def replay_scenario(run_dir: Path) -> tuple[dict[str, Any], float]:
     """The scenario of ``run_dir`` with its logged inputs as mission steps and bus faults,
     and its end time."""
-    scenario = runs.read_json_object(run_dir / "scenario.json", "scenario")
-    stats = runs.read_json_object(run_dir / "hub_stats.json", "hub statistics")
+    scenario = runs.read_json_object(run_dir / run_files.SCENARIO, "scenario")
+    stats = runs.read_json_object(run_dir / run_files.HUB_STATS, "hub statistics")
     end_s = stats.get("t_virtual_s")
     if isinstance(end_s, bool) or not isinstance(end_s, (int, float)) or not end_s > 0:
         raise UserError(f"{run_dir / 'hub_stats.json'}: t_virtual_s must be a positive number of seconds")
@@ -257,7 +258,7 @@ def check_scenario_at_the_edge(scenario: dict[str, Any], topology: Topology | No
 def prepare_run_dir(run_dir: Path, scenario: dict[str, Any], topology: Topology, relay: bool = False) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
-    (run_dir / "scenario.json").write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
+    (run_dir / run_files.SCENARIO).write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
     topology.write(run_dir)
     access.create(run_dir, relay=relay)
     return run_dir
@@ -523,7 +524,7 @@ class Processes:
                 if hub.returncode == 0:
                     return self._finish(say, json_summary)
                 return self._fail("hub", f"exited with code {hub.returncode}", say)
-            ended = (self.run_dir / "hub_stats.json").exists()
+            ended = (self.run_dir / run_files.HUB_STATS).exists()
             for role in self._dead():
                 if role == "hub" or role in self.lost or ended:
                     continue
@@ -543,7 +544,7 @@ class Processes:
         say(f"axebot: stopped by {signal.Signals(self._signal).name}; all processes ended")
         # the hub recorded the end only if it ended the run at one instant and told every
         # node to close its files: then what ran is a whole run, worth its summary and plots
-        if (self.run_dir / "hub_stats.json").exists():
+        if (self.run_dir / run_files.HUB_STATS).exists():
             self._summary(say, json_summary)
         return 128 + self._signal
 
@@ -557,7 +558,7 @@ class Processes:
         runs.update_run(self.run_dir, state="finished")
         if self.lost:
             try:
-                lost = json.loads((self.run_dir / "failure.json").read_text()).get("lost", [])
+                lost = json.loads((self.run_dir / run_files.FAILURE).read_text()).get("lost", [])
             except (OSError, ValueError):
                 lost = []
             said = ", ".join(f"{n['role']} at t={n['t_virtual_s']:.3f} s" for n in lost) or ", ".join(sorted(self.lost))
@@ -576,7 +577,7 @@ class Processes:
             say(summary["text"])
 
     def _fail(self, role: str, why: str, say: Any) -> int:
-        failure = self.run_dir / "failure.json"
+        failure = self.run_dir / run_files.FAILURE
         if failure.exists() and role == "hub":
             try:
                 detail = json.loads(failure.read_text())

@@ -14,8 +14,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
+from network import run_files
 
-MCAP_FILE = "run.mcap"
+MCAP_FILE = run_files.RECORDING
 LIBRARY = "axebot-emulator"
 PROFILE = ""          # no ROS profile: the well-known Foxglove schemas are protobuf and JSON Schema
 
@@ -24,7 +25,7 @@ def write_mcap(run_dir: Path, output: Path | None = None) -> Path | None:
     """Write ``run_dir/run.mcap`` (or ``output``); None when the run has no
     ``scenario.json`` (nothing ran there)."""
     run_dir = Path(run_dir)
-    if not (run_dir / "scenario.json").exists():
+    if not (run_dir / run_files.SCENARIO).exists():
         return None
     from axebot.foxglove_stream import RunStream
     stream = RunStream(run_dir)

@@ -27,6 +27,7 @@ from network.fleet import robot_count, robot_dir, robot_scenario
 from network.inputs_log import INPUTS_FILE, as_scenario_steps, read_inputs
 from network.rounding import rounded
 from nodes.psoc import TRACE_FILE
+from network import run_files
 
 POSE_KEYS = ("x_m", "y_m", "theta_rad")
 ODO_KEYS = ("odom_x_m", "odom_y_m", "odom_theta_rad")
@@ -149,9 +150,9 @@ def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotR
     """Robot ``robot``'s part of the summary, from the files in its own directory
     (``network.fleet.robot_dir``), its mission steps and the CLI's commands for it."""
     files = robot_dir(run_dir, robot)
-    truth = read_csv(files / "ground_truth.csv")
+    truth = read_csv(files / run_files.GROUND_TRUTH)
     # a network whose goal node keeps no telemetry.csv (the AxeBot's NetPC does) has no odometry here
-    telemetry = read_csv(files / "telemetry.csv") if (files / "telemetry.csv").exists() else []
+    telemetry = read_csv(files / run_files.TELEMETRY) if (files / run_files.TELEMETRY).exists() else []
     gt = {k: truth[-1][k] for k in POSE_KEYS} if truth else None
     odo = {k: telemetry[-1][o] for k, o in zip(POSE_KEYS, ODO_KEYS)} if telemetry else None
     end_s = truth[-1]["t_ns"] / 1e9 if truth else 0.0
@@ -182,7 +183,7 @@ def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotR
 
 
 def ended_by(run_dir: Path) -> str | None:
-    stats_path = run_dir / "hub_stats.json"
+    stats_path = run_dir / run_files.HUB_STATS
     return json.loads(stats_path.read_text()).get("ended_by") if stats_path.exists() else None
 
 
@@ -190,7 +191,7 @@ def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] |
     """The run's summary from its files; ``plot`` also draws its figures into ``run_dir``,
     first telling ``on_plot`` (matplotlib takes seconds, which a user should not take
     for a hang). A fleet's summary has a part per robot (``axebot/fleet_report.py``)."""
-    scenario = json.loads((run_dir / "scenario.json").read_text())
+    scenario = json.loads((run_dir / run_files.SCENARIO).read_text())
     if robot_count(scenario) > 1:
         from axebot.fleet_report import summarise_fleet
         return summarise_fleet(run_dir, scenario, plot, on_plot)
@@ -202,8 +203,8 @@ def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] |
             on_plot(f"axebot: plotting the run into {run_dir} ...")
         summary["plots"] = [str(p) for p in plot_run(run_dir, scenario, run.truth, run.telemetry, run.told,
                                                      run.reference)]
-    if (run_dir / "run.mcap").exists():
-        summary["recording"] = str(run_dir / "run.mcap")
+    if (run_dir / run_files.RECORDING).exists():
+        summary["recording"] = str(run_dir / run_files.RECORDING)
     summary = rounded(summary)
     summary["text"] = _text(summary)
     return summary

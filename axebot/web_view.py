@@ -63,6 +63,7 @@ from axebot.status_feed import StatusFeed
 from network import fleet
 from network.access import CREDENTIALS_DIR, private_folder, write_private
 from network.errors import UserError
+from network import run_files
 
 log = logging.getLogger(__name__)
 
@@ -347,7 +348,7 @@ class WebView:
         # every robot's tails follow their files whichever robot the page shows, so a
         # newly selected robot's timeline is there at once, not after its whole trace
         numbers = range(1, self.robots + 1)
-        self.paths = {k: PathTail(fleet.robot_dir(run_dir, k) / "ground_truth.csv") for k in numbers}
+        self.paths = {k: PathTail(fleet.robot_dir(run_dir, k) / run_files.GROUND_TRUTH) for k in numbers}
         self.timelines = {k: TimelineTail(fleet.robot_dir(run_dir, k) / "psoc_trace.msgpack") for k in numbers}
         self._lock = threading.Lock()
         self.goals_sent = 0
@@ -436,7 +437,7 @@ class WebView:
 
     def _failure(self) -> dict[str, Any] | None:
         try:
-            return json.loads((self.run_dir / "failure.json").read_text())
+            return json.loads((self.run_dir / run_files.FAILURE).read_text())
         except (OSError, ValueError):
             return None
 

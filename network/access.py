@@ -23,6 +23,7 @@ from pathlib import Path
 
 from network import fleet, topology
 from network.errors import ConfigError, UserError
+from network import run_files
 
 TOOLS = "tools"
 RELAY = "relay"
@@ -35,7 +36,7 @@ def run_roles(run_dir: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
     of them that take outside inputs: from its network description and scenario."""
     try:
         net = topology.read(run_dir)
-        scenario = json.loads((Path(run_dir) / "scenario.json").read_text())
+        scenario = json.loads((Path(run_dir) / run_files.SCENARIO).read_text())
         robots = fleet.robot_count(scenario)
         inputs = tuple(net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes())
     except (OSError, ValueError, ConfigError) as err:

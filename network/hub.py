@@ -39,6 +39,7 @@ from network.node_process import answer_status
 from network.process import base_arguments, open_session, read_scenario, resolve_endpoints, setup_logging, stop_event
 from network.rounding import rounded
 from network.window import Done, Envelope, Grant, ProtocolError, decode_done, encode_grant
+from network import run_files
 
 ATTACH_TIMEOUT_S = 30.0
 SOCKETCAND_HOST_ENV = "AXEBOT_SOCKETCAND_HOST"
@@ -322,7 +323,7 @@ class Hub:
         reason = self.conductor.run(should_stop=self.stopping.is_set, hold=self._hold)
         stats = rounded({**self.status(), "ended_by": reason})
         # written before the nodes are told to stop: a node that exits now ends a run the hub recorded
-        runs.write_atomic(self.run_dir / "hub_stats.json", json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        runs.write_atomic(self.run_dir / run_files.HUB_STATS, json.dumps(stats, indent=2, sort_keys=True) + "\n")
         # the nodes close their files at the same instant, whatever ended the run
         self.conductor.stop_participants()
         self.conductor.profile.write(self.run_dir / "profile" / "hub.json")
@@ -376,7 +377,7 @@ def write_failure(run_dir: Path, role: str, reason: str, t_ns: int | None, run_g
               "run_goes_on": run_goes_on}
     if lost:
         record["lost"] = lost
-    runs.write_atomic(run_dir / "failure.json", json.dumps(record) + "\n")
+    runs.write_atomic(run_dir / run_files.FAILURE, json.dumps(record) + "\n")
 
 
 def parse_speed(text: str) -> float | None:

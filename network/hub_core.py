@@ -15,14 +15,14 @@ from typing import Any, Callable
 
 import can
 
-from network import fleet
+from network import fleet, run_files
 from network.can.recorder import BusRecorder
 from network.conductor import Conductor, ConductorConfig, Pacer, Transport, run_settings
 from network.media import Media
 from network.participant import run_file
 from network.topology import Topology
 
-CAN_LOG = "can.log"
+CAN_LOG = run_files.CAN_LOG
 
 
 def bus_log_path(run_dir: Path, bus: str, robot: int, first: bool) -> Path:

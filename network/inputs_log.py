@@ -27,9 +27,10 @@ import json
 from pathlib import Path
 from typing import Any, Callable
 
+from network import run_files
 from network.errors import ConfigError, UserError
 
-INPUTS_FILE = "inputs.jsonl"
+INPUTS_FILE = run_files.INPUTS
 
 
 class InputsLog:

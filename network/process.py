@@ -16,6 +16,7 @@ import zenoh
 
 from network import access, runs, tls, zenoh_config
 from network.errors import UserError
+from network import run_files
 
 # where a node on another host finds its router when no --router is given
 ROUTER_ENV = "AXEBOT_ROUTER"
@@ -85,8 +86,7 @@ def stop_event() -> threading.Event:
     return event
 
 
-def read_scenario(run_dir: Path) -> dict[str, Any]:
-    return json.loads((run_dir / "scenario.json").read_text())
+read_scenario = run_files.read_scenario
 
 
 def open_session(role: str, run_dir: Path, config: zenoh.Config) -> zenoh.Session:

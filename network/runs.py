@@ -21,10 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from network import run_files
 from network.errors import UserError
 
 DEFAULT_RUNS_ROOT = Path("runs")
-RUN_FILE = "run.json"
+RUN_FILE = run_files.RUN
 
 
 @dataclass(frozen=True)

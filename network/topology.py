@@ -43,12 +43,12 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable
 
-from network import fleet
+from network import fleet, run_files
 from network.errors import ConfigError
 from network.participant import Participant
 from network.scenario import check_keys, read_toml
 
-NETWORK_FILE = "network.json"
+NETWORK_FILE = run_files.NETWORK
 TOP_KEYS = ("name", "description", "goal_node", "node", "can", "ethernet", "wire", "source_dir", "include")
 NODE_KEYS = ("name", "type", "shared", "settings")
 BUS_KEYS = ("name", "members", "dbc")

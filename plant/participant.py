@@ -34,6 +34,7 @@ from network.scenario import section
 from network.window import READ, READING, SIGNAL, Envelope, Step
 from plant.model import Plant
 from plant.world import World
+from network import run_files
 
 SAMPLE_NS = 10_000_000
 TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "u_mps", "v_mps", "omega_radps",
@@ -57,7 +58,7 @@ class PlantNode(Participant):
         self.world = make_world(scenario)
         self._run_dir = run_dir
         self._next_sample_ns = 0
-        self._files = [RecordFile(run_file(robot_dir(run_dir, k), "ground_truth.csv"))
+        self._files = [RecordFile(run_file(robot_dir(run_dir, k), run_files.GROUND_TRUTH))
                        for k in range(1, len(self.world) + 1)] if run_dir else []
         self._csvs = [csv.writer(f.file, lineterminator="\n") for f in self._files]
         for writer in self._csvs:

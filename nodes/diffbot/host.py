@@ -47,6 +47,7 @@ from network.scenario import check_keys, require_number
 from network.window import CAN, INPUT, NEVER_NS, REPLY, Envelope, Step
 from nodes.diffbot.frames import CODEC, MODES, clamp_signal
 from plant.diffbot.model import diffbot_table, numbers
+from network import run_files
 
 HOST_KEYS = ("control_period_ms", "k_rho", "k_alpha", "k_beta", "k_turn", "max_wheel_radps", "position_tolerance_m",
              "heading_tolerance_rad", "wheel_radius", "track_width")
@@ -149,7 +150,7 @@ class DiffbotHost(Participant):
         self.can_rejected = 0
         self.goals_taken = 0
         if run_dir is not None:
-            self._telemetry = RecordFile(run_file(run_dir, "telemetry.csv"))
+            self._telemetry = RecordFile(run_file(run_dir, run_files.TELEMETRY))
             self._csv = csv.writer(self._telemetry.file, lineterminator="\n")
             self._csv.writerow(TELEMETRY_COLUMNS)
         else:

@@ -27,6 +27,7 @@ from nodes.netpc.avoidance import Avoidance, read_params
 from nodes.netpc.frames import OdometryFrame, start_pose
 from nodes.netpc.goals import validate_goal
 from nodes.netpc.telemetry import TelemetryLog
+from network import run_files
 
 TASK_NAMES = value_names("TaskStats", "task")
 MISSION_KEYS = ("at_s", "goal", "trajectory", "stop", "gains", "robot")  # robot: network.fleet checks it
@@ -138,7 +139,7 @@ class NetpcAgent(Participant):
         self._check_mission_frame()
         params = read_params(scenario)
         self.avoidance = Avoidance(params, scenario) if params.enabled else None
-        self.telemetry = TelemetryLog(run_file(run_dir, "telemetry.csv"))
+        self.telemetry = TelemetryLog(run_file(run_dir, run_files.TELEMETRY))
         self._inbox: deque[Envelope] = deque()     # delivered, not reached yet
         self._out: list[Envelope] = []
         self._seq = 0

@@ -22,6 +22,7 @@ from network.fleet import robot_dir, start_poses
 from network.participant import Participant, RecordFile, run_file
 from network.window import READ, READING, SIGNAL, Envelope, Step
 from plant.diffbot.model import DiffDrive, DiffDriveParams
+from network import run_files
 
 SAMPLE_NS = 10_000_000
 TRUTH_COLUMNS = ("t_ns", "x_m", "y_m", "theta_rad", "v_mps", "omega_radps", "left_radps", "right_radps",
@@ -45,7 +46,7 @@ class DiffbotWorld(Participant):
         self.robots = [DiffDrive(params, start) for start in start_poses(scenario)]
         self.t_ns = 0
         self._next_sample_ns = 0
-        self._files = [RecordFile(run_file(robot_dir(run_dir, k), "ground_truth.csv"))
+        self._files = [RecordFile(run_file(robot_dir(run_dir, k), run_files.GROUND_TRUTH))
                        for k in range(1, len(self.robots) + 1)] if run_dir else []
         self._csvs = [csv.writer(f.file, lineterminator="\n") for f in self._files]
         for writer in self._csvs:
