@@ -44,6 +44,7 @@ import math
 import random
 from collections import deque
 from functools import partial
+from operator import attrgetter
 from typing import Any, Callable
 
 import can
@@ -65,6 +66,7 @@ BITRATES = (1_000_000, 800_000, 500_000, 250_000, 125_000, 100_000, 50_000, 20_0
 NEVER = 1 << 62              # later than any frame bit
 OUTCOMES_KEPT = 64           # outcomes of disturbed frames kept for their repeats
 PROMISE_NS = 10_000_000      # how far ahead a bus that can deliver nothing says so
+_T_NS = attrgetter("t_ns")
 
 # what a station is doing, bit by bit, in a disturbed frame
 FRAME, EOF_LAST, INTERMISSION, FLAG, OVERLOAD, DELIMITER, DONE = range(7)
@@ -351,7 +353,7 @@ class CanMedium:
             action()
         self.now_ns = t_end_ns
         events, self._out = self._out, []
-        events.sort(key=lambda e: e.t_ns)    # stable: same-time events keep causal order
+        events.sort(key=_T_NS)               # stable: same-time events keep causal order
         return events
 
     @property
@@ -637,9 +639,9 @@ class CanMedium:
         failed = ErrorFrame(t_sof + end, o.kind, tx.name, msg, t_sof, t_sof + flag, o.detected, delivered=delivered,
                             detector=stations[o.detector].name)
         out, stats, copy = self._out, self._stats, self._delivered_copy
+        stats.busy_every(t_sof + period, busy, period, n)
         for k in range(1, n + 1):
             t = t_sof + k * period
-            stats.busy(t, t + busy)
             for what in events:
                 if what == ON_EOF:
                     out.append(restamped(taken, t_ns=t + eof, start_ns=t, msg=copy(msg, t + eof)))

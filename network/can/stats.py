@@ -58,6 +58,14 @@ class BusStats:
         while self._recent and self._recent[0][1] <= horizon:
             self._recent.popleft()
 
+    def busy_every(self, start_ns: int, length_ns: int, period_ns: int, n: int) -> None:
+        """``busy(start + k * period, start + k * period + length)`` for k = 0 .. n - 1, at once."""
+        self.busy_total_ns += n * length_ns
+        self._recent.extend((t, t + length_ns) for t in range(start_ns, start_ns + n * period_ns, period_ns))
+        horizon = start_ns + (n - 1) * period_ns + length_ns - SECOND_NS
+        while self._recent and self._recent[0][1] <= horizon:
+            self._recent.popleft()
+
     def frame(self, label: str, t_ns: int, bits: int, response_ns: int) -> None:
         self.frames += 1
         self.per_id.setdefault(label, IdStats()).add(t_ns, bits, response_ns)
