@@ -8,7 +8,6 @@ import json
 import time
 
 import can
-import pytest
 
 from network.can.medium import PROMISE_NS, CanMedium, ErrorFrame, FaultApplied, FrameDelivered, StateChanged
 
@@ -21,8 +20,8 @@ def msg(can_id=0x123, data=b"\x00\xCA\x22\xFF\x55\x66\xAA\xDF"):
 
 def run(fast, script, windows, end_ns, faults=None, nodes=(("a", False), ("b", False), ("tap", True))):
     """Drive one medium through ``script`` (t_ns -> calls on it, made when the bus is there)
-    in windows of ``windows`` ns;
-    every event (its repr holds every field, the message and its timestamp) and the stats."""
+    in windows of ``windows`` ns; every event (its repr holds every field, the message and
+    its timestamp) and the stats."""
     med = CanMedium(faults=faults, fast_repeats=fast)
     for name, listen_only in nodes:
         med.attach(name, listen_only=listen_only)
@@ -206,3 +205,13 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
             rec.record(can.Message(timestamp=t, arbitration_id=0x123, data=b"\x01"))
     assert [line.split()[0] for line in (tmp_path / "early.log").read_text().splitlines()] == \
         ["(2.000000)", "(2.000000)", "(3.000000)"]
+
+
+def test_restamped_is_dataclasses_replace():
+    import dataclasses
+    from network.can.events import restamped
+    e = ErrorFrame(5, "ack", "a", msg(), 1, 2, 101, delivered=True, detector="a")
+    again = restamped(e, t_ns=9, start_ns=3, flag_ns=4)
+    assert again == dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4) and repr(again) == \
+        repr(dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4))
+    assert hash(again) == hash(dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4)) and e.t_ns == 5
