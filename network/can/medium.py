@@ -557,10 +557,12 @@ class CanMedium:
                    flip: int | None, local: dict[str, int], ack_dropped: bool, t_end_ns: int) -> None:
         """A frame with a disturbance, a missing ACK or a collision, replayed bit by bit."""
         stations = [c for _, c in senders] + receivers
-        self._apply(t_sof, senders, stations, self._outcome(senders, receivers, flip, local, ack_dropped), t_end_ns)
+        outcome = self._outcome(senders, receivers, flip, local, ack_dropped)
+        before = [_counters(c) for c in stations]
+        self._apply(t_sof, senders, stations, outcome, t_end_ns)
         if self.fast_repeats and len(senders) == 1 and flip is None and not local and not ack_dropped \
                 and not any(c.can_ack for c in receivers):
-            self._repeat(senders, receivers, t_sof, t_end_ns)
+            self._repeat(senders, receivers, t_sof, outcome, before, t_end_ns)
 
     def _outcome(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
                  flip: int | None, local: dict[str, int], ack_dropped: bool) -> "_Outcome":
@@ -580,9 +582,10 @@ class CanMedium:
         return outcome
 
     def _repeat(self, senders: list[tuple[Pending, Controller]], receivers: list[Controller],
-                t_sof: int, t_end_ns: int) -> None:
+                t_sof: int, outcome: _Outcome, before: list[tuple[int, ...]], t_end_ns: int) -> None:
         """A transmitter alone with nodes that cannot ACK (listen-only taps) fails the same
-        way on every retry: start its next attempts here, without the round trip through
+        way on every retry: after the attempt at ``t_sof`` (``outcome``, the counters
+        ``before`` it), start its next attempts here, without the round trip through
         :meth:`advance`'s loop, for as long as nothing could make one differ from the bus's
         own sequence: a due fault, another node's frame becoming ready, one of its own
         loaded frames becoming ready (it might win the next arbitration), a bus-off node
@@ -603,7 +606,13 @@ class CanMedium:
             if p.t_ready_ns > t_sof:
                 limit = min(limit, p.t_ready_ns)
         stations = [tx] + receivers
-        while not self._outcomes and tx.on_bus:
+        while True:
+            after = [_counters(c) for c in stations]
+            if not self._outcomes and all(a[:3] == b[:3] for a, b in zip(after, before)):
+                deltas = [tuple(x - y for x, y in zip(a[3:], b[3:])) for a, b in zip(after, before)]
+                self._repeat_steady(tx, item.msg, stations, outcome, t_sof, deltas, limit, t_end_ns)
+            if self._outcomes or not tx.on_bus:
+                return
             t_sof = max(self._bus_free_ns, tx.earliest_ready_ns())
             if t_sof >= limit:
                 return
@@ -613,10 +622,6 @@ class CanMedium:
             before = [_counters(c) for c in stations]
             self._last_sof_ns = t_sof
             self._apply(t_sof, senders, stations, outcome, t_end_ns)
-            after = [_counters(c) for c in stations]
-            if not self._outcomes and all(a[:3] == b[:3] for a, b in zip(after, before)):
-                deltas = [tuple(x - y for x, y in zip(a[3:], b[3:])) for a, b in zip(after, before)]
-                self._repeat_steady(tx, item.msg, stations, outcome, t_sof, deltas, limit, t_end_ns)
 
     def _repeat_steady(self, tx: Controller, msg: can.Message, stations: list[Controller], o: _Outcome,
                        t_sof: int, deltas: list[tuple[int, ...]], limit: int, t_end_ns: int) -> None:
@@ -638,13 +643,17 @@ class CanMedium:
         taken = FrameDelivered(t_sof + eof, t_sof, msg, tx.name, receivers, o.eof_bits)
         failed = ErrorFrame(t_sof + end, o.kind, tx.name, msg, t_sof, t_sof + flag, o.detected, delivered=delivered,
                             detector=stations[o.detector].name)
-        out, stats, copy = self._out, self._stats, self._delivered_copy
+        copied = dict(arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,   # _delivered_copy's
+                      is_remote_frame=msg.is_remote_frame, dlc=msg.dlc,
+                      data=b"" if msg.is_remote_frame else bytes(msg.data[: msg.dlc]), is_rx=True)
+        out, stats = self._out, self._stats
         stats.busy_every(t_sof + period, busy, period, n)
         for k in range(1, n + 1):
             t = t_sof + k * period
             for what in events:
                 if what == ON_EOF:
-                    out.append(restamped(taken, t_ns=t + eof, start_ns=t, msg=copy(msg, t + eof)))
+                    out.append(restamped(taken, t_ns=t + eof, start_ns=t,
+                                         msg=can.Message(timestamp=(t + eof) / 1e9, **copied)))
                 else:
                     out.append(restamped(failed, t_ns=t + end, start_ns=t, flag_ns=t + flag))
         for c, d in zip(stations, deltas):
