@@ -122,7 +122,30 @@ def _distributed_after_loss(case: str, workdir: Path) -> dict:
         net.close()
 
 
+def medium_retries(fast: bool, seconds: float, window_ns: int) -> dict:
+    """The medium alone: the PSoC's frame retried with only the tools tap on the bus, advanced
+    in ``window_ns`` windows; CPU µs per attempt, fast path or every attempt bit by bit."""
+    import can
+    from network.can.medium import CanMedium
+    med = CanMedium(fast_repeats=fast)
+    med.attach("psoc")
+    med.attach("tools", listen_only=True)
+    med.submit("psoc", 0, can.Message(arbitration_id=0x123, data=bytes(range(8)), is_extended_id=False))
+    cpu0 = time.process_time()
+    for k in range(1, int(seconds * 1e9) // window_ns + 1):
+        med.advance(k * window_ns)
+    cpu = time.process_time() - cpu0
+    attempts = med.stats()["errors"]
+    return {"attempts": attempts, "cpu_us_per_attempt": round(cpu / attempts * 1e6, 2)}
+
+
 def after_loss(args: argparse.Namespace) -> int:
+    medium = {f"{name} {window_ns // 1_000_000} ms windows": medium_retries(fast, seconds, window_ns)
+              for name, fast, seconds in (("fast", True, 1.0), ("bit level", False, 0.1))
+              for window_ns in (1_000_000, 10_000_000)}
+    if not args.json:
+        print("medium alone, lone retries, CPU µs per attempt: " + ", ".join(
+            f"{case} {r['cpu_us_per_attempt']}" for case, r in medium.items()), flush=True)
     modes = [("inline", _inline_after_loss)] + ([] if args.no_distributed else [("distributed", _distributed_after_loss)])
     samples: dict = {mode: {case: [] for case in CASES} for mode, _ in modes}
     with tempfile.TemporaryDirectory(prefix="axebot-bench-after-loss-") as tmp:
@@ -136,7 +159,7 @@ def after_loss(args: argparse.Namespace) -> int:
                         print(f"repeat {k + 1} {mode:11s} {case:7s} " + ", ".join(
                             f"{key} {value:.3f}" if isinstance(value, float) else f"{key} {value}"
                             for key, value in sample.items()), flush=True)
-    results = {}
+    results: dict = {"medium": medium}
     for mode, by_case in samples.items():
         base = statistics.median(s["wall_s"] for s in by_case["none"])
         results[mode] = {case: {"wall_s": [round(s["wall_s"], 3) for s in runs],
@@ -152,6 +175,8 @@ def after_loss(args: argparse.Namespace) -> int:
     else:
         print(f"\npoint, {LOSS_AT_S:g} s to {UNTIL_S:g} s virtual, --speed max: median wall s (slowdown against none)")
         for mode, by_case in results.items():
+            if mode == "medium":
+                continue
             print(f"{mode:11s} " + "   ".join(f"{case} {r['median_wall_s']:.3f} ({r['slowdown']:.2f}x)"
                                             for case, r in by_case.items()))
             if "median_cpu_s" in by_case["none"]:

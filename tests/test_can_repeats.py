@@ -8,6 +8,7 @@ import json
 import time
 
 import can
+import pytest
 
 from network.can.medium import PROMISE_NS, CanMedium, ErrorFrame, FaultApplied, FrameDelivered, StateChanged
 
@@ -175,7 +176,8 @@ def test_a_virtual_second_of_lone_retries_costs_little():
     assert time.process_time() - t0 < 1.0                # ~0.1 s here; ~2.5 s before, every attempt replayed
 
 
-def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
+@pytest.mark.parametrize("epoch_s", [0, 1_700_000_000, 2**33 - 1])
+def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path, epoch_s):
     """can.log's lines after the first come from a line kept per frame: byte for byte what
     python-can's candump writer gives, stamps held to the first one's as it holds them."""
     from network.can.recorder import BusRecorder, bus_timestamp
@@ -185,7 +187,7 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
               can.Message(arbitration_id=0x010, data=bytes(range(8)), channel="vcan1"),
               can.Message(arbitration_id=0x123, data=b"\x01\x03")]
     stamps = [0.5, 0.000_001_5, 0.75, 1.0, 2.123_456_5, 1.0, 3.0]
-    with BusRecorder(tmp_path / "kept.log", epoch_s=1_700_000_000) as rec:
+    with BusRecorder(tmp_path / "kept.log", epoch_s=epoch_s) as rec:
         for k, t in enumerate(stamps * 3):
             m = frames[k % len(frames)]
             rec.record(can.Message(timestamp=t + k, arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id,
@@ -195,7 +197,7 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
         for k, t in enumerate(stamps * 3):
             m = frames[k % len(frames)]
             writer.on_message_received(can.Message(
-                timestamp=bus_timestamp(t + k, 1_700_000_000),
+                timestamp=bus_timestamp(t + k, epoch_s),
                 arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id, is_remote_frame=m.is_remote_frame,
                 dlc=m.dlc, data=m.data, channel=m.channel or "can0", is_rx=True))
     assert (tmp_path / "kept.log").read_bytes() == (tmp_path / "plain.log").read_bytes()

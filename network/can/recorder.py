@@ -29,8 +29,12 @@ def bus_timestamp(virtual_s: float, epoch_s: int = 0) -> float:
     this microsecond, whereas adding a 1.4e9 s epoch to the float first would round
     half-microsecond frames by the float's error, which a reader cannot reproduce.
     """
-    us = (int(round(virtual_s * 1e9)) + 500) // 1000
-    return float(f"{epoch_s + us // 1_000_000}.{us % 1_000_000:06d}")
+    return float(_stamp_text(int(round(virtual_s * 1e9)), epoch_s))
+
+
+def _stamp_text(t_ns: int, epoch_s: int) -> str:
+    us = (t_ns + 500) // 1000
+    return f"{epoch_s + us // 1_000_000}.{us % 1_000_000:06d}"
 
 
 class BusRecorder:
@@ -43,7 +47,7 @@ class BusRecorder:
         self.frames = 0
         self._file = None
         self._tails: dict[tuple, str] | None = None   # candump: each frame's line after its stamp
-        self._first_stamp: float | None = None
+        self._first_ns: int | None = None
         if self.path.suffix == ".log":
             # our own file, so a kill -9 leaves whole lines at most 100 ms of virtual time behind
             self._file = RecordFile(self.path)
@@ -55,30 +59,32 @@ class BusRecorder:
     def record(self, msg: can.Message) -> None:
         """``msg.timestamp`` is the frame's virtual time in seconds."""
         t_ns = int(round(msg.timestamp * 1e9))
-        stamp = bus_timestamp(msg.timestamp, self.epoch_s)
-        if self._first_stamp is not None:
-            self._record_line(msg, stamp, t_ns)
+        if self._first_ns is not None and not (msg.is_fd or msg.is_error_frame):
+            self._record_line(msg, t_ns)
             return
-        if self._tails is not None:
-            self._first_stamp = stamp        # what the writer holds every later stamp to
-        self._writer.on_message_received(self._stamped(msg, stamp))
+        if self._tails is not None and self._first_ns is None:
+            self._first_ns = t_ns            # the writer holds every later stamp to this one's
+        self._writer.on_message_received(self._stamped(msg, float(_stamp_text(t_ns, self.epoch_s))))
         self.frames += 1
         if self._file is not None:
             self._file.written(t_ns)
 
-    def _record_line(self, msg: can.Message, stamp: float, t_ns: int) -> None:
+    def _record_line(self, msg: can.Message, t_ns: int) -> None:
         """A candump line as ``CanutilsLogWriter`` writes it, its text after the stamp kept per
         frame: a bus writes the same few frames all the time (a lone transmitter retrying,
-        seen by the tap, thousands a second), and the writer's formatting costs more than the rest."""
-        key = (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_error_frame, msg.is_fd,
-               msg.bitrate_switch, msg.error_state_indicator, msg.channel, msg.dlc, bytes(msg.data))
+        seen by the tap, thousands a second), and the writer's formatting costs more than the rest.
+        The stamp is :func:`bus_timestamp`'s text, which its float prints back as below 2**33 s."""
+        key = (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.dlc, msg.channel, bytes(msg.data))
         tail = self._tails.get(key)
         if tail is None:
             line = io.StringIO()
             writer = can.CanutilsLogWriter(line, channel=self.channel)
             writer.on_message_received(self._stamped(msg, 0.0))
             tail = self._tails[key] = line.getvalue()[len(f"({0.0:f})"):]
-        self._file.file.write(f"({max(stamp, self._first_stamp):f})" + tail)      # as the writer clamps it
+        stamp = _stamp_text(max(t_ns, self._first_ns), self.epoch_s)     # as the writer clamps it
+        if self.epoch_s + t_ns // 1_000_000_000 >= 2**33 - 1:
+            stamp = f"{float(stamp):f}"
+        self._file.file.write(f"({stamp})" + tail)
         self.frames += 1
         self._file.written(t_ns)
 
