@@ -180,6 +180,11 @@ class SocketcandServer:
         self.broadcast_many((msg,))
 
     def broadcast_many(self, msgs) -> None:
+        with self._lock:
+            if not any(client.raw for client in self._clients.values()):
+                # nobody to send to: no line to format, no server thread to wake (a lone
+                # transmitter's retries reach the tap thousands of times a virtual second)
+                return
         lines = "".join(format_frame(m, self.epoch_s) for m in msgs).encode("ascii")
         if not lines:
             return
