@@ -21,8 +21,8 @@ def msg(can_id=0x123, data=b"\x00\xCA\x22\xFF\x55\x66\xAA\xDF"):
 
 def run(fast, script, windows, end_ns, faults=None, nodes=(("a", False), ("b", False), ("tap", True))):
     """Drive one medium through ``script`` (t_ns -> calls on it, made when the bus is there)
-    in windows of ``windows`` ns;
-    every event (its repr holds every field, the message and its timestamp) and the stats."""
+    in windows of ``windows`` ns; every event (its repr holds every field, the message and
+    its timestamp) and the stats."""
     med = CanMedium(faults=faults, fast_repeats=fast)
     for name, listen_only in nodes:
         med.attach(name, listen_only=listen_only)
@@ -176,7 +176,8 @@ def test_a_virtual_second_of_lone_retries_costs_little():
     assert time.process_time() - t0 < 1.0                # ~0.1 s here; ~2.5 s before, every attempt replayed
 
 
-def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
+@pytest.mark.parametrize("epoch_s", [0, 1_700_000_000, 2**33 - 1])
+def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path, epoch_s):
     """can.log's lines after the first come from a line kept per frame: byte for byte what
     python-can's candump writer gives, stamps held to the first one's as it holds them."""
     from network.can.recorder import BusRecorder, bus_timestamp
@@ -186,7 +187,7 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
               can.Message(arbitration_id=0x010, data=bytes(range(8)), channel="vcan1"),
               can.Message(arbitration_id=0x123, data=b"\x01\x03")]
     stamps = [0.5, 0.000_001_5, 0.75, 1.0, 2.123_456_5, 1.0, 3.0]
-    with BusRecorder(tmp_path / "kept.log", epoch_s=1_700_000_000) as rec:
+    with BusRecorder(tmp_path / "kept.log", epoch_s=epoch_s) as rec:
         for k, t in enumerate(stamps * 3):
             m = frames[k % len(frames)]
             rec.record(can.Message(timestamp=t + k, arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id,
@@ -196,7 +197,7 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
         for k, t in enumerate(stamps * 3):
             m = frames[k % len(frames)]
             writer.on_message_received(can.Message(
-                timestamp=bus_timestamp(t + k, 1_700_000_000),
+                timestamp=bus_timestamp(t + k, epoch_s),
                 arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id, is_remote_frame=m.is_remote_frame,
                 dlc=m.dlc, data=m.data, channel=m.channel or "can0", is_rx=True))
     assert (tmp_path / "kept.log").read_bytes() == (tmp_path / "plain.log").read_bytes()
@@ -206,3 +207,13 @@ def test_the_recorders_kept_lines_are_the_writers_lines(tmp_path):
             rec.record(can.Message(timestamp=t, arbitration_id=0x123, data=b"\x01"))
     assert [line.split()[0] for line in (tmp_path / "early.log").read_text().splitlines()] == \
         ["(2.000000)", "(2.000000)", "(3.000000)"]
+
+
+def test_restamped_is_dataclasses_replace():
+    import dataclasses
+    from network.can.events import restamped
+    e = ErrorFrame(5, "ack", "a", msg(), 1, 2, 101, delivered=True, detector="a")
+    again = restamped(e, t_ns=9, start_ns=3, flag_ns=4)
+    assert again == dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4) and repr(again) == \
+        repr(dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4))
+    assert hash(again) == hash(dataclasses.replace(e, t_ns=9, start_ns=3, flag_ns=4)) and e.t_ns == 5
