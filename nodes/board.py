@@ -22,6 +22,13 @@ What the board gives the firmware:
   a received frame completes into the FIFO at its end-of-frame instant and pends the
   interrupt named :attr:`CAN_RX_IRQ` if the firmware created one;
 - ``self.now_ns``: the free-running timer;
+- :meth:`drive_pin`: a GPIO or PWM output wired to the world (the network description's
+  ``[[wire]]`` names the pins), seen there at this instant; a type's
+  ``outputs_when_lost`` says what its pins become when the board dies;
+- reads of the world (for a type with ``reads_passive = True``): a task yields
+  ``sample_inputs()`` (``nodes.rtos``), the board stops there, and the world's sample of
+  that instant comes to :meth:`on_reading` before the task goes on, so every read sees the
+  world at its own instant;
 - :meth:`periodic_task`: ``for (;;) { vTaskDelayUntil(&last, period); job(); }`` with
   each job's release, response and deadline (its period) kept for the status;
 - :meth:`send_frame` and, with :attr:`dbc` set, :meth:`send_signals`/``self.codec`` to
@@ -44,7 +51,7 @@ from network.can.dbc import DbcCodec
 from network.can.node_bus import WindowCanBus
 from network.participant import Participant
 from network.scenario import section
-from network.window import CAN, Envelope, Step
+from network.window import CAN, READING, SIGNAL, Envelope, Step
 from nodes.psoc.peripherals.can_controller import CanController
 from nodes.rtos import DelayUntilRef, Kernel, KernelConfig, delay_until
 from nodes.rtos.jobs import JobClock
@@ -61,6 +68,8 @@ class KernelBoard(Participant):
     #: the board's own DBC file (a path; relative paths are to the module defining the class)
     dbc: ClassVar[str | Path | None] = None
     CAN_RX_IRQ: ClassVar[str] = "isr_can_rx"
+    #: the output pins and their values at reset (a drive to the same value sends nothing)
+    pins: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         own = section(scenario, self.role) if self.role else {}
@@ -70,6 +79,8 @@ class KernelBoard(Participant):
         self.run_dir = run_dir
         self.codec = DbcCodec(self._dbc_path()) if self.dbc is not None else None
         self.jobs: dict[str, JobClock] = {}
+        self._pins: dict[str, Any] = dict(self.pins)
+        self._pin_changes: list[tuple[int, str, Any]] = []
         self.firmware(scenario)
         try:
             self._rx_irq = self.kernel.interrupt(self.CAN_RX_IRQ).name
@@ -111,6 +122,19 @@ class KernelBoard(Participant):
                 clock.completed(self.kernel.now_ns)
         self.kernel.create_task(name, priority, body, stack_bytes=stack_bytes, release="delay")
 
+    def drive_pin(self, name: str, value: Any) -> None:
+        """Set output pin ``name`` (a GPIO level, a PWM duty) now; a change reaches the world
+        at this instant, an unchanged value sends nothing."""
+        if self._pins.get(name, object()) != value:
+            self._pins[name] = value
+            self._pin_changes.append((self.kernel.now_ns, name, value))
+
+    def on_reading(self, frame: Any) -> None:
+        """The world's sample for the read the firmware is waiting in (``sample_inputs``):
+        latch what the board's input peripherals show. Override it; here it is kept as
+        ``self.reading``."""
+        self.reading = frame
+
     def send_frame(self, can_id: int, data: bytes, extended: bool = False) -> None:
         """Queue a data frame in the controller's transmit buffers (``CAN_Send``)."""
         self.can.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=extended,
@@ -128,11 +152,21 @@ class KernelBoard(Participant):
         for env in inbox:
             if env.kind == CAN:
                 k.schedule_hardware(env.t_ns, self._frame_arrives(env))
+            elif env.kind == SIGNAL and self._reading_now(env):
+                self.on_reading(env.payload[1])    # the sample a waiting read asked for
+                k.input_sampled(env.t_ns)
             else:
                 self.malformed.drop("envelope", env.t_ns, f"a {env.kind} envelope the board has no input for")
         reached = k.run_until(t_end_ns)
         k.trace.clear()               # a board of one's own keeps no kernel trace file
-        return Step(self.bus.take_outbox(), reached, k.next_code_ns())
+        pins = [Envelope(t, SIGNAL, [name, value]) for t, name, value in self._pin_changes]
+        self._pin_changes = []
+        return Step(pins + self.bus.take_outbox(), reached, k.next_code_ns(), k.sample_wanted_ns)
+
+    def _reading_now(self, env: Envelope) -> bool:
+        payload = env.payload
+        return (self.reads_passive and isinstance(payload, (list, tuple)) and len(payload) == 2
+                and payload[0] == READING and env.t_ns == self.kernel.now_ns)
 
     def _frame_arrives(self, env: Envelope):
         def arrive() -> None:

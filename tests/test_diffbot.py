@@ -317,3 +317,34 @@ def test_a_dead_host_trips_the_watchdog_and_a_dead_board_leaves_its_pwm_at_0(tmp
     moving = [r for r in rows if abs(r["t_ns"] / 1e9 - t_death) < 0.01]
     assert moving[0]["v_mps"] > 0.3                 # it was driving when it died
     assert all(abs(r["v_mps"]) < 0.01 for r in rows if r["t_ns"] / 1e9 > t_death + last_s + 1.0)
+
+
+@pytest.mark.slow
+def test_the_web_view_and_the_can_tools_work_on_its_live_run(tmp_path):
+    """The views and CAN tools know the network only from its description: the diffbot's
+    pose and goal in the web view's state, a goal posted there, and python-can's logger on
+    its 500 kbit/s bus decoded by its own DBC."""
+    import urllib.request
+
+    import can as python_can
+    from tests.test_web_view import _post_goal
+    run_dir = tmp_path / "run"
+    run = LiveRun(run_dir, "--network", "diffbot", "--scenario", "diffbot_point", "--speed", "1", "--duration", "600",
+                  "--view")
+    try:
+        run.wait_running()
+        assert wait_for(lambda: "web_view" in run.info(), 60), run.info()
+        url = run.info()["web_view"]
+        run.wait_until_virtual(0.5)
+        state = json.load(urllib.request.urlopen(url + "api/state", timeout=30))
+        assert state["robot"] is not None and state["goal"] == {"x_m": 1.5, "y_m": 1.0, "theta_rad": 1.57}
+        assert state["nodes"] == {"hub": True, "world": True, "board": True, "host": True}
+        code, answer = _post_goal(url, {"x_m": -0.5, "y_m": 0.25, "theta_rad": 0.0})
+        assert code == 200 and answer["goal"] == {"x_m": -0.5, "y_m": 0.25, "theta_rad": 0.0}, answer
+        assert wait_for(lambda: run.status()["goal"] == {"x_m": -0.5, "y_m": 0.25, "theta_rad": 0.0}, 60)
+        with python_can.Bus(interface="axebot", channel=str(run_dir)) as bus:
+            frames = [m for m in (bus.recv(5.0) for _ in range(40)) if m is not None]
+        names = {CODEC.decode(m)[0] for m in frames}
+        assert {"WheelSetpoint", "Odometry"} <= names, names
+    finally:
+        run.close()

@@ -28,7 +28,7 @@ import math
 from typing import Any
 
 from network.can.dbc import FrameError
-from network.window import CAN, READING, SIGNAL, Envelope, Step
+from network.window import SIGNAL, Envelope
 from nodes.board import KernelBoard
 from nodes.diffbot.frames import MODES, clamp_signal
 from nodes.rtos import compute, sample_inputs
@@ -57,6 +57,7 @@ class MotorBoard(KernelBoard):
     scenario_sections = ("diffbot",)
     dbc = "diffbot.dbc"
     kernel_settings = {"tick_hz": 1000}
+    pins = {pin: 0.0 for pin in PINS}
 
     @classmethod
     def outputs_when_lost(cls, t_ns: int) -> list[Envelope]:
@@ -71,8 +72,6 @@ class MotorBoard(KernelBoard):
     def firmware(self, scenario: dict[str, Any]) -> None:
         self.cfg = cfg = board_settings(scenario)
         self.counts = [0, 0]                 # what the quadrature decoders show (the world's sample)
-        self._pin_changes: list[tuple[int, str, float]] = []
-        self._pins = [0.0, 0.0]
         self.setpoint = [0.0, 0.0]           # rad/s
         self.measured = [0.0, 0.0]           # rad/s, from the PI loops' increments
         self.duty = [0.0, 0.0]
@@ -188,26 +187,14 @@ class MotorBoard(KernelBoard):
     def _drive(self, wheel: int, duty: float) -> None:
         """The PWM compare register: a pin change, seen by the world at this instant."""
         self.duty[wheel] = duty
-        if duty != self._pins[wheel]:
-            self._pins[wheel] = duty
-            self._pin_changes.append((self.now_ns, PINS[wheel], duty))
+        self.drive_pin(PINS[wheel], duty)
 
-    # ------------------------------------------------------------------ the participant
-    def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
-        k = self.kernel
-        for env in inbox:
-            if env.kind == CAN:
-                k.schedule_hardware(env.t_ns, self._frame_arrives(env))
-            elif env.kind == SIGNAL and _is_reading(env.payload) and env.t_ns == k.now_ns:
-                self.counts = [int(c) for c in env.payload[1]["encoders"]]   # the decoders latch the sample
-                k.input_sampled(env.t_ns)
-            else:
-                self.malformed.drop("envelope", env.t_ns, f"a {env.kind} envelope the board has no input for")
-        reached = k.run_until(t_end_ns)
-        k.trace.clear()
-        pins = [Envelope(t, SIGNAL, [name, value]) for t, name, value in self._pin_changes]
-        self._pin_changes = []
-        return Step(pins + self.bus.take_outbox(), reached, k.next_code_ns(), k.sample_wanted_ns)
+    def on_reading(self, frame: Any) -> None:
+        """The world's sample: the quadrature decoders latch its counts."""
+        if not (isinstance(frame, dict) and isinstance(frame.get("encoders"), list) and len(frame["encoders"]) == 2):
+            self.malformed.drop("signal", self.now_ns, "a reading without the two wheels' encoder counts")
+            return
+        self.counts = [int(c) for c in frame["encoders"]]
 
     def report(self) -> dict[str, Any]:
         x, y, theta = self.pose
@@ -215,10 +202,4 @@ class MotorBoard(KernelBoard):
                 "duty": list(self.duty), "odometry_frame": {"x_m": x, "y_m": y, "theta_rad": theta},
                 "setpoints_received": self.setpoints_received, "watchdog_trips": self.watchdog_trips,
                 "rejected_frames": self.rejected_frames}
-
-
-def _is_reading(payload: Any) -> bool:
-    return (isinstance(payload, (list, tuple)) and len(payload) == 2 and payload[0] == READING
-            and isinstance(payload[1], dict) and isinstance(payload[1].get("encoders"), list)
-            and len(payload[1]["encoders"]) == 2)
 
