@@ -256,8 +256,12 @@ def check_scenario_at_the_edge(scenario: dict[str, Any], topology: Topology | No
 
 
 def prepare_run_dir(run_dir: Path, scenario: dict[str, Any], topology: Topology, relay: bool = False) -> Path:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "logs").mkdir(exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "logs").mkdir(exist_ok=True)
+    except OSError as err:
+        raise UserError(f"--run-dir {run_dir}: cannot make the run directory there ({err.strerror}); "
+                        "name a folder you may write in") from None
     (run_dir / run_files.SCENARIO).write_text(json.dumps(scenario, indent=2, sort_keys=True) + "\n")
     topology.write(run_dir)
     access.create(run_dir, relay=relay)
@@ -354,6 +358,7 @@ class Processes:
         self._signal: int | None = None
         self._wake = threading.Event()
         self.view: str | None = None          # --view: the web view's [HOST:]PORT ("" for a free port)
+        self._summary_due: tuple[Any, bool] | None = None   # a run that ended whole: summarised at the very end
         self.can_write = False                # --can-write: tools with the run's token may send frames
 
     # --- processes -------------------------------------------------------------
@@ -420,11 +425,16 @@ class Processes:
     def run(self, json_summary: bool = False) -> int:
         previous = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
-            return self._run(json_summary)
+            code = self._run(json_summary)
         finally:
             self.stop_all()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+        # the recording, the summary and its plots once every process has ended and the live
+        # views have closed their ports: a long plot holds nothing open
+        if self._summary_due is not None:
+            self._summary(*self._summary_due)
+        return code
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         self._signal = signum
@@ -545,7 +555,7 @@ class Processes:
         # the hub recorded the end only if it ended the run at one instant and told every
         # node to close its files: then what ran is a whole run, worth its summary and plots
         if (self.run_dir / run_files.HUB_STATS).exists():
-            self._summary(say, json_summary)
+            self._summary_due = (say, json_summary)
         return 128 + self._signal
 
     def _finish(self, say: Any, json_summary: bool) -> int:
@@ -563,7 +573,7 @@ class Processes:
                 lost = []
             said = ", ".join(f"{n['role']} at t={n['t_virtual_s']:.3f} s" for n in lost) or ", ".join(sorted(self.lost))
             say(f"axebot: the run went on without {said} (lost nodes, see failure.json)")
-        self._summary(say, json_summary)
+        self._summary_due = (say, json_summary)
         return 0
 
     def _summary(self, say: Any, json_summary: bool) -> None:
@@ -584,6 +594,10 @@ class Processes:
                 role, why = detail["role"], detail["reason"]
             except (ValueError, KeyError, TypeError):
                 pass                                # the hub's own exit code and log say enough
+        elif role == "hub":
+            # a hub that died without a word (kill -9): said where a user and the tools look
+            from network.hub import write_failure
+            write_failure(self.run_dir, role, why, None, run_goes_on=False)
         self.stop_all()
         runs.update_run(self.run_dir, state="failed")
         print(f"axebot: {role} {why}; stopped the others. Last lines of {role}.log:", file=sys.stderr)

@@ -35,6 +35,7 @@ from network.conductor import ParticipantFailed
 from network.hub_core import Forward, HubCore
 from network.inputs_log import InputsLog
 from network.media import TOOLS
+from network.rate import RateGate
 from network.node_process import answer_status
 from network.process import base_arguments, open_session, read_scenario, resolve_endpoints, setup_logging, stop_event
 from network.rounding import rounded
@@ -42,6 +43,8 @@ from network.window import Done, Envelope, Grant, ProtocolError, decode_done, en
 from network import run_files
 
 ATTACH_TIMEOUT_S = 30.0
+INPUT_RATE_PER_S = 20      # outside inputs one node takes a virtual second: a person, a planner at 10 Hz
+INPUT_BURST = 16
 SOCKETCAND_HOST_ENV = "AXEBOT_SOCKETCAND_HOST"
 WINDOW_TIMEOUT_S = 30.0
 
@@ -183,6 +186,9 @@ class Hub:
         self._inputs: queue.Queue[tuple[str, zenoh.Query]] = queue.Queue()
         self._waiting_inputs: dict[int, zenoh.Query] = {}
         self._input_ids = 0
+        self._input_rate = RateGate(INPUT_RATE_PER_S, INPUT_BURST)
+        self.inputs_refused = 0
+        self._status_cache: tuple[int, dict[str, Any]] = (-1, {})
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
         # an outside input for a node enters through the time master, which gives it its instant
@@ -254,6 +260,13 @@ class Hub:
                 query.reply(query.key_expr, json.dumps({"ok": False, "error": f"input does not decode: {err}"}))
                 query.drop()
                 continue
+            if not self._input_rate.admit(role, t_ns):
+                self.inputs_refused += 1
+                query.reply(query.key_expr, json.dumps({"ok": False, "error": (
+                    f"refused: {role} takes at most {INPUT_RATE_PER_S} outside inputs a virtual second "
+                    f"(a burst of {INPUT_BURST}); this one came too soon after the others")}))
+                query.drop()
+                continue
             self._input_ids += 1
             self._waiting_inputs[self._input_ids] = query
             self.media.submit_input(t_ns, role, self._input_ids, request)
@@ -279,17 +292,23 @@ class Hub:
         query.drop()
 
     def status(self) -> dict[str, Any]:
+        """What the hub reports, computed once a round: a flood of status queries is answered
+        from one snapshot instead of slowing virtual time."""
         c = self.conductor
+        if self._status_cache[0] == c.seq:
+            return self._status_cache[1]
         out = c.status()
         first = self.topology.can[0].name if self.topology.can else None
         for b, (bus, k) in enumerate(self.media.bus_labels):
             if k > 1 and bus == first:
                 out["robots"][str(k)]["socketcand"] = self._bus_endpoint(b)
-        return {**out, "robots_in_fleet": self.media.robots, "network": self.topology.name,
-                "socketcand": self._bus_endpoint(0) if self.socketcands else None,
-                "tool_frames": self.tools.status(self.socketcands),
-                "malformed_dones": self.transport.malformed,
-                "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
+        out = {**out, "robots_in_fleet": self.media.robots, "network": self.topology.name,
+               "socketcand": self._bus_endpoint(0) if self.socketcands else None,
+               "tool_frames": self.tools.status(self.socketcands), "inputs_refused": self.inputs_refused,
+               "malformed_dones": self.transport.malformed,
+               "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
+        self._status_cache = (c.seq, out)
+        return out
 
     def _hold(self) -> None:
         """Held at ``pause_ns``: answer status, admit inputs, and wait for the client to

@@ -222,3 +222,18 @@ def test_fuzz_scenario_loader_raises_only_config_errors(tmp_path, text):
         scenarios.load(path)
     except ConfigError:
         pass
+
+
+def test_a_scenario_or_network_nested_too_deeply_is_one_line(tmp_path, capsys):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 5000 + "1" + "]" * 5000 + "\n")
+    one_line_error(capsys, "up", "--scenario", str(deep), "--inline", "--duration", "1",
+                   match="nested too deeply to be a scenario")
+    one_line_error(capsys, "up", "--network", str(deep), "--inline", "--duration", "1",
+                   match="nested too deeply to be a network description")
+
+
+@pytest.mark.parametrize("where", ["/proc/axebot-run", "/etc/passwd"])
+def test_a_run_dir_that_cannot_be_made_is_one_line(where, capsys):
+    one_line_error(capsys, "up", "--scenario", "point", "--inline", "--duration", "1", "--run-dir", where,
+                   match=f"--run-dir {where}: cannot make the run directory there")

@@ -467,3 +467,53 @@ def test_a_second_liveliness_token_of_a_role_neither_hides_its_death_nor_stands_
         assert failure["role"] == "psoc" and failure["run_goes_on"] is True
     finally:
         run.close()
+
+
+@pytest.mark.slow
+def test_a_hub_killed_leaves_a_failure_json_naming_it(tmp_path):
+    run = LiveRun(tmp_path / "run", "--scenario", "point", "--speed", "1")
+    try:
+        info = run.wait_running()
+        run.wait_until_virtual(0.3)
+        os.kill(info["pids"]["hub"], signal.SIGKILL)
+        run.proc.wait(timeout=60)
+        assert run.proc.returncode == 1
+        failure = json.loads((run.run_dir / "failure.json").read_text())
+        assert failure["role"] == "hub" and failure["run_goes_on"] is False and "-9" in failure["reason"]
+        assert json.loads((run.run_dir / "run.json").read_text())["state"] == "failed"
+    finally:
+        run.close()
+
+
+@pytest.mark.slow
+def test_a_flood_of_goals_is_answered_and_bounded_and_the_run_goes_on(tmp_path):
+    import threading
+
+    import msgpack
+
+    from network import keys, runs
+    from network.run_client import connect
+    run = LiveRun(tmp_path / "run", "--scenario", "idle", "--speed", "1")
+    try:
+        run.wait_running()
+        info = runs.read_run(run.run_dir)
+        answers, lock = [], threading.Lock()
+
+        def on_reply(reply):
+            with lock:
+                answers.append(json.loads(reply.ok.payload.to_bytes()) if reply.ok is not None else None)
+        with connect(info) as session:
+            payload = msgpack.packb({"cmd": "goal", "x_m": 0.5, "y_m": 0.0, "theta_rad": 0.0})
+            for _ in range(300):
+                session.get(keys.external_input(info.key_prefix, "netpc"), payload=payload, handler=on_reply)
+            assert wait_for(lambda: len(answers) >= 300, 120), len(answers)
+        accepted = [a for a in answers if a and a.get("ok")]
+        refused = [a for a in answers if a and not a.get("ok")]
+        assert 16 <= len(accepted) < 300 and len(accepted) + len(refused) == 300
+        assert all("takes at most 20 outside inputs a virtual second" in a["error"] for a in refused)
+        status = run.status()
+        assert status["nodes"]["hub"]["inputs_refused"] == len(refused)
+        logged = (run.run_dir / "inputs.jsonl").read_text().splitlines()
+        assert len(logged) == len(accepted)                   # what was refused is not an input of the run
+    finally:
+        run.close()

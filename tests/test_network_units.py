@@ -141,3 +141,12 @@ def test_a_flood_of_malformed_messages_costs_a_few_log_lines_and_keeps_its_exact
     assert len(lines) == LOG_FIRST + 2                        # the first ten, then at 100 and 1000
     assert lines[-1].startswith("gateway t=999 ns: 1000 malformed can_frame dropped so far")
     assert counter.status()["by_kind"] == {"can_frame": 1000}
+
+
+def test_a_rate_gate_lets_a_burst_through_then_its_rate_in_virtual_time():
+    from network.rate import RateGate
+    gate = RateGate(rate_per_s=20, burst=16)
+    assert sum(gate.admit("netpc", 0) for _ in range(100)) == 16
+    assert sum(gate.admit("netpc", 500_000_000) for _ in range(100)) == 10        # 0.5 s at 20/s
+    assert sum(gate.admit("netpc2", 500_000_000) for _ in range(100)) == 16       # each key its own
+    assert gate.available("netpc", 10_000_000_000) == 16                          # never above the burst

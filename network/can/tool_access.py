@@ -27,6 +27,7 @@ from typing import Any
 from network import runs
 from network.access import CREDENTIALS_DIR, private_folder, write_private
 from network.errors import UserError
+from network.rate import RateGate
 
 TOKEN_FILE = "can_token"
 TOOLS_NODE = "tools"
@@ -79,7 +80,7 @@ class ToolGate:
         self.admitted = 0
         self.dropped = 0          # the tools' transmit queue was full
         self.over_rate = 0        # beyond TOOL_RATE_PER_S
-        self._allowance: dict[int, tuple[float, int]] = {}   # bus -> (frames it may send, as of t_ns)
+        self._rate = RateGate(TOOL_RATE_PER_S, TOOL_TX_QUEUE)        # per bus
         self.ignored_vcan = 0     # frames written to the --vcan interface of a read-only run
 
     def admit(self, t_ns: int, frames: list, bus_index: int = 0, source: str = "socketcand") -> None:
@@ -87,13 +88,11 @@ class ToolGate:
             return
         bus = self.media.buses[bus_index]
         room = max(0, TOOL_TX_QUEUE - bus.node_state(TOOLS_NODE)["tx_pending"])
-        left, since = self._allowance.get(bus_index, (float(TOOL_TX_QUEUE), t_ns))
-        allowance = min(float(TOOL_TX_QUEUE), left + (t_ns - since) * TOOL_RATE_PER_S / 1e9)
-        rate_room = int(allowance)
+        rate_room = self._rate.available(bus_index, t_ns)
         taken = frames[:min(room, rate_room)]
         self.dropped += max(0, min(len(frames), rate_room) - room)
         self.over_rate += max(0, len(frames) - max(len(taken), rate_room))
-        self._allowance[bus_index] = (allowance - len(taken), t_ns)
+        self._rate.spend(bus_index, t_ns, len(taken))
         self.media.submit_tool_frames(t_ns, taken, bus_index=bus_index)
         name, robot = self.media.bus_labels[bus_index]
         first = self.media.bus_labels[0][0]
