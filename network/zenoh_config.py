@@ -78,6 +78,10 @@ def _check_port(endpoint: str, port: str) -> None:
         raise UserError(f"Zenoh endpoint {endpoint!r}: port must be 1-65535")
 
 
+ACCEPT_TIMEOUT_MS = 1000
+ACCEPT_PENDING = 4096
+
+
 def router_config(endpoint: str, users_file: Path | None = None, acl: dict | None = None,
                   listen: Iterable[str] = (), connect: Iterable[str] = (),
                   server_tls: tuple[Path, Path] | None = None, ca: Path | None = None,
@@ -90,6 +94,11 @@ def router_config(endpoint: str, users_file: Path | None = None, acl: dict | Non
     listen = [check_endpoint(endpoint), *(check_endpoint(e) for e in listen)]
     connect = [check_endpoint(e) for e in connect]
     config = _config("router", listen=list(dict.fromkeys(listen)), connect=connect)
+    # a connection that has not finished its handshake (authentication included) is dropped
+    # after ACCEPT_TIMEOUT_MS, and many may wait at once: raw TCP connections held open on
+    # the router's port cannot starve the run's own clients (Zenoh's defaults: 10 s and 100)
+    config.insert_json5("transport/unicast/accept_timeout", json.dumps(ACCEPT_TIMEOUT_MS))
+    config.insert_json5("transport/unicast/accept_pending", json.dumps(ACCEPT_PENDING))
     if any(is_tls(e) for e in listen):
         if server_tls is None:
             raise UserError("a tls/ listen endpoint needs the router's certificate and key")

@@ -517,3 +517,22 @@ def test_a_flood_of_goals_is_answered_and_bounded_and_the_run_goes_on(tmp_path):
         assert len(logged) == len(accepted)                   # what was refused is not an input of the run
     finally:
         run.close()
+
+
+@pytest.mark.slow
+def test_raw_connections_held_on_the_router_port_do_not_starve_the_runs_clients(tmp_path):
+    import socket
+    run = LiveRun(tmp_path / "run", "--scenario", "idle", "--speed", "1")
+    held = []
+    try:
+        info = run.wait_running()
+        port = int(info["router"].rsplit(":", 1)[1])
+        held = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(300)]
+        status = run.status()                         # fails within 30 s if the router is starved
+        assert status["nodes"]["hub"]["alive"]
+        out = axebot("goal", "0.5", "0", "0", "--run-dir", str(run.run_dir), timeout=60)
+        assert out.returncode == 0, out.stderr
+    finally:
+        for sock in held:
+            sock.close()
+        run.close()
