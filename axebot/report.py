@@ -229,8 +229,12 @@ def robot_lines(s: dict[str, Any], indent: str) -> list[str]:
     for label, key in (("ground truth", "ground_truth"), ("odometry", "odometry")):
         if s.get(key):
             lines.append(f"{indent}{label:<13} {_fmt(s[key])}")
-    for goal in s.get("goals", []):
+    goals = s.get("goals", [])
+    for goal in goals[:GOALS_SHOWN]:
         lines.append(f"{indent}goal          {_fmt(goal)}  from t={goal['t_s']:.3f} s")
+    if len(goals) > GOALS_SHOWN:
+        lines.append(f"{indent}              and {len(goals) - GOALS_SHOWN} goals more, the last {_fmt(goals[-1])} "
+                     f"from t={goals[-1]['t_s']:.3f} s (every one in the JSON summary)")
     if "position_error_m" in s:
         lines.append(f"{indent}final error   position {s['position_error_m'] * 100:.2f} cm, "
                      f"orientation {s['orientation_error_rad']:.4f} rad (against the ground truth)")
@@ -256,6 +260,7 @@ def file_lines(s: dict[str, Any]) -> list[str]:
 
 
 GOAL_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+GOALS_SHOWN = 8             # goals drawn and listed one by one; a longer mission's others as one
 
 
 def pose_figure(scenario: dict[str, Any], truth: list[dict[str, float]], telemetry: list[dict[str, float]],
@@ -281,9 +286,14 @@ def pose_figure(scenario: dict[str, Any], truth: list[dict[str, float]], telemet
         ax.plot(t_truth, [r[key] for r in truth], label="ground truth (plant)")
         if telemetry:
             ax.plot(t_odo, [r[okey] for r in telemetry], "--", label="odometry (PSoC via CAN/Ethernet)")
-        for k, (t_s, until, goal) in enumerate(_goal_spans(told, t_end)):
+        spans = _goal_spans(told, t_end)
+        for k, (t_s, until, goal) in enumerate(spans[:GOALS_SHOWN]):
             ax.hlines(goal[key], t_s, until, colors=GOAL_COLOURS[k % len(GOAL_COLOURS)], lw=1, ls=":",
                       label=f"goal {k + 1} at t={t_s:g} s")
+        rest = spans[GOALS_SHOWN:]
+        if rest:     # one artist and one legend line for the others, however many a mission has
+            ax.hlines([g[key] for _, _, g in rest], [t for t, _, _ in rest], [u for _, u, _ in rest],
+                      colors="grey", lw=1, ls=":", label=f"goals {GOALS_SHOWN + 1} to {len(spans)}")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)

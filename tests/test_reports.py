@@ -149,3 +149,15 @@ def test_the_status_worst_is_the_firmwares_clock_and_the_summarys_the_traces_res
     assert row.split()[2:4] == [f"{own['accelerometer']['max_response_us'] / 1000:.2f}", "ms"]
     assert "(firmware)     the board's own clock (the PSoC's TaskStats" in text
     assert "task           releases  worst response  RTA bound" in summary["text"]
+
+
+def test_a_mission_of_thousands_of_goals_is_summarised_and_plotted_in_seconds(tmp_path):
+    """One artist and one summary line for the goals past the eighth: a 2 000-step mission's
+    plot took 16 s, and 20 000 steps more than five minutes."""
+    scenario = scenarios.load("idle")
+    scenario["mission"] = [{"at_s": round(0.1 + k * 1e-4, 6), "goal": [0.5, 0.0, 0.0]} for k in range(2000)]
+    InlineRun(scenario, tmp_path / "run", 0.3).run()
+    summary = summarise(tmp_path / "run", plot=True)
+    assert len(summary["goals"]) == 2000 and (tmp_path / "run" / "pose.png").exists()
+    goal_lines = [line for line in summary["text"].splitlines() if "goal" in line]
+    assert len(goal_lines) == 9 and "and 1992 goals more" in goal_lines[-1]
