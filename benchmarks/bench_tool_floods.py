@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import can  # noqa: E402
 
-from network.can import codec  # noqa: E402
+from nodes.contract import can_frames as codec  # noqa: E402
 from network.can.tool_access import token_path  # noqa: E402
 from tests.netutil import LiveRun, axebot  # noqa: E402
 from tests.test_can_write_access import connect, read_until  # noqa: E402

@@ -319,13 +319,14 @@ def envelope_target(examples: int, tmp: Path) -> Result:
 
     from network import scenario as scenarios
     from network.host import ParticipantHost
-    from axebot.inline import build_participants
+    from axebot.networks import resolve
+    from network.topology import build_all
     from network.window import CAN, ETH, INPUT, SIGNAL, ProtocolError, decode_grant
 
     run_dir = tmp / "envelopes"
     shutil.rmtree(run_dir, ignore_errors=True)
     run_dir.mkdir(parents=True)
-    hosts = {p.role: ParticipantHost(p) for p in build_participants(scenarios.load("idle"), run_dir)}
+    hosts = {p.role: ParticipantHost(p) for p in build_all(resolve("axebot"), scenarios.load("idle"), run_dir)}
     clock = {role: 0 for role in hosts}
     seq = [0]
     int64 = st.integers(-2 ** 63, 2 ** 63 - 1)
