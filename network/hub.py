@@ -440,9 +440,10 @@ def main(argv: list[str] | None = None) -> int:
     token = hub = None
     launcher_gone = watch_launcher(args.run_dir, stopping)
     try:
-        # kept: dropping undeclares
-        token = session.liveliness().declare_token(keys.alive_token(args.key_prefix, "hub", str(session.info.zid())))
         hub = Hub(HubOptions.from_args(args), session, stopping)
+        # declared once the hub's queryables exist (status, inputs, hold), as a node's token is:
+        # whoever sees it may ask at once; kept, since dropping undeclares
+        token = session.liveliness().declare_token(keys.alive_token(args.key_prefix, "hub", str(session.info.zid())))
         code = hub.run()
         if launcher_gone.is_set():
             t_ns = hub.conductor.t_ns

@@ -29,6 +29,12 @@ What the board gives the firmware:
   ``sample_inputs()`` (``nodes.rtos``), the board stops there, and the world's sample of
   that instant comes to :meth:`on_reading` before the task goes on, so every read sees the
   world at its own instant;
+- peripherals on the board's clock, each the model the AxeBot's PSoC uses:
+  :meth:`uart` (bytes on the wire at the baud rate, into ``<node>_uart.log``), :meth:`adc`
+  (a SAR converter of the voltages a function gives, typically from :meth:`on_reading`),
+  :meth:`i2c` (a master whose transfers take their bit times and end in an interrupt);
+  the kernel's hardware timers (``nodes.rtos.PeriodicTimer``) and ISRs
+  (``self.kernel.create_interrupt``) for the rest;
 - :meth:`periodic_task`: ``for (;;) { vTaskDelayUntil(&last, period); job(); }`` with
   each job's release, response and deadline (its period) kept for the status;
 - :meth:`send_frame` and, with :attr:`dbc` set, :meth:`send_signals`/``self.codec`` to
@@ -49,10 +55,13 @@ import can
 
 from network.can.dbc import DbcCodec
 from network.can.node_bus import WindowCanBus
-from network.participant import Participant
+from network.participant import Participant, RecordFile, run_file
 from network.scenario import section
 from network.window import CAN, READING, SIGNAL, Envelope, Step
+from nodes.psoc.peripherals.adc import SarAdc
 from nodes.psoc.peripherals.can_controller import CanController
+from nodes.psoc.peripherals.i2c import I2cMaster
+from nodes.psoc.peripherals.uart import Uart
 from nodes.rtos import DelayUntilRef, Kernel, KernelConfig, delay_until
 from nodes.rtos.jobs import JobClock
 
@@ -80,6 +89,7 @@ class KernelBoard(Participant):
         self.codec = DbcCodec(self._dbc_path()) if self.dbc is not None else None
         self.jobs: dict[str, JobClock] = {}
         self._pins: dict[str, Any] = dict(self.pins)
+        self._uart_file: RecordFile | None = None
         self._pin_changes: list[tuple[int, str, Any]] = []
         self.firmware(scenario)
         try:
@@ -135,6 +145,32 @@ class KernelBoard(Participant):
         ``self.reading``."""
         self.reading = frame
 
+    def uart(self, baud: int = 115_200, tx_buffer_bytes: int = 256) -> Uart:
+        """A UART (``UART_PutString``): each byte on the wire 10 bit times after the last, the
+        text in ``<node>_uart.log`` of the board's folder as it leaves the wire."""
+        def sink(t_ns: int, data: bytes) -> None:
+            if self.run_dir is None:
+                return
+            if self._uart_file is None:     # opened at the first byte: the node knows its role by then
+                self._uart_file = RecordFile(run_file(self.run_dir, f"{self.role}_uart.log"), "wb")
+            self._uart_file.file.write(data)
+            self._uart_file.written(t_ns)
+        return Uart(lambda: self.kernel.now_ns, sink, baud=baud, tx_buffer_bytes=tx_buffer_bytes)
+
+    def adc(self, volts: Callable[[int], float], bits: int = 12, vref_v: float = 3.3,
+            conversion_us: float = 1.0) -> SarAdc:
+        """A SAR ADC (``ADC_StartConvert``, ``ADC_GetResult16``): ``volts(channel)`` is what
+        each input carries at the conversion's start."""
+        return SarAdc(volts, lambda: self.kernel.now_ns, bits=bits, vref_v=vref_v,
+                      conversion_ns=int(round(conversion_us * 1000)))
+
+    def i2c(self, devices: dict[int, Callable[[], bytes]], irq: str, speed_hz: int = 100_000) -> I2cMaster:
+        """An I2C master: ``devices`` maps each 7-bit address to its register file's reader; a
+        transfer takes its bits' time and then pends interrupt ``irq`` (create it first)."""
+        self.kernel.interrupt(irq)                 # a KeyError names an interrupt not created
+        return I2cMaster(devices, self.kernel.schedule_hardware, lambda: self.kernel.now_ns,
+                         lambda: self.kernel.pend_interrupt(irq), speed_hz)
+
     def send_frame(self, can_id: int, data: bytes, extended: bool = False) -> None:
         """Queue a data frame in the controller's transmit buffers (``CAN_Send``)."""
         self.can.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=extended,
@@ -182,6 +218,8 @@ class KernelBoard(Participant):
 
     def close(self) -> None:
         self.bus.shutdown()
+        if self._uart_file is not None:
+            self._uart_file.close()
 
     def _dbc_path(self) -> Path:
         import sys
