@@ -21,7 +21,7 @@ from typing import Any, ClassVar
 
 from network.errors import UserError
 from network.malformed import MalformedCount
-from network.window import Envelope, Step
+from network.window import REPLY, Envelope, Step
 
 
 class Participant(ABC):
@@ -98,6 +98,16 @@ class Participant(ABC):
         admitted it; the node's ``advance`` calls it for each INPUT envelope and sends the
         answer back as a REPLY. Override it to take inputs."""
         raise ValueError(f"{self.role} takes no external input")
+
+    def answer_input(self, env: Envelope) -> Envelope:
+        """The REPLY to an INPUT envelope: ``external_input``'s answer with ``ok`` and the
+        instant it took effect, or ``ok: false`` and why (whatever a client sends gets one)."""
+        request_id, request = env.payload
+        try:
+            answer = {"ok": True, "t_virtual_ns": env.t_ns, **self.external_input(env.t_ns, request)}
+        except (ValueError, TypeError, AttributeError) as err:
+            answer = {"ok": False, "error": str(err)}
+        return Envelope(env.t_ns, REPLY, [request_id, answer])
 
     def close(self) -> None:  # noqa: B027 - an optional hook: most participants write no files
         """Flush and close the files the participant writes into the run directory."""

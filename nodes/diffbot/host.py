@@ -44,7 +44,7 @@ from network.can.node_bus import WindowCanBus
 from network.errors import ConfigError
 from network.participant import Participant, RecordFile, run_file
 from network.scenario import check_keys, require_number
-from network.window import CAN, INPUT, NEVER_NS, REPLY, Envelope, Step
+from network.window import CAN, INPUT, NEVER_NS, Envelope, Step
 from nodes.diffbot.frames import CODEC, MODES, clamp_signal
 from plant.diffbot.model import diffbot_table, numbers
 from network import run_files
@@ -244,7 +244,7 @@ class DiffbotHost(Participant):
 
     def _receive(self, env: Envelope) -> None:
         if env.kind == INPUT:
-            self._answer(env)
+            self._out.append(self.answer_input(env))
             return
         if env.kind != CAN:
             self.malformed.drop("envelope", env.t_ns, f"a {env.kind} envelope the host has no input for")
@@ -280,14 +280,6 @@ class DiffbotHost(Participant):
             left, right = self.wheels or (0.0, 0.0)
             self._csv.writerow((t_ns, *(f"{v:.4f}" for v in world), f"{left:.3f}", f"{right:.3f}"))
             self._telemetry.written(t_ns)
-
-    def _answer(self, env: Envelope) -> None:
-        request_id, request = env.payload
-        try:
-            answer = {"ok": True, "t_virtual_ns": env.t_ns, **self.external_input(env.t_ns, request)}
-        except (ValueError, TypeError, AttributeError) as err:     # whatever a client sends gets an answer
-            answer = {"ok": False, "error": str(err)}
-        self._out.append(Envelope(env.t_ns, REPLY, [request_id, answer]))
 
     def status(self) -> dict[str, Any]:
         odo, goal = self.odometry, self.goal

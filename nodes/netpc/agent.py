@@ -22,7 +22,7 @@ from network.errors import ConfigError, UserError
 from nodes.contract import ethernet as schema
 from network.participant import Participant, run_file
 from network.scenario import check_keys, require_number
-from network.window import ETH, INPUT, NEVER_NS, REPLY, Envelope, Step
+from network.window import ETH, INPUT, NEVER_NS, Envelope, Step
 from nodes.netpc.avoidance import Avoidance, read_params
 from nodes.netpc.frames import OdometryFrame, start_pose
 from nodes.netpc.goals import validate_goal
@@ -248,7 +248,7 @@ class NetpcAgent(Participant):
 
     def _receive(self, env: Envelope) -> None:
         if env.kind == INPUT:
-            self._answer(env)
+            self._out.append(self.answer_input(env))
             return
         try:
             msg = schema.decode(env.payload[2])
@@ -272,14 +272,6 @@ class NetpcAgent(Participant):
         elif kind == "task_stats":
             self.task_stats[msg["task"]] = {k: msg[k] for k in ("releases", "max_response_us",
                                                                  "deadline_misses", "lost_releases")}
-
-    def _answer(self, env: Envelope) -> None:
-        request_id, request = env.payload
-        try:
-            answer = {"ok": True, "t_virtual_ns": env.t_ns, **self.external_input(env.t_ns, request)}
-        except (ValueError, TypeError, AttributeError) as err:  # whatever a client sends gets an answer
-            answer = {"ok": False, "error": str(err)}
-        self._out.append(Envelope(env.t_ns, REPLY, [request_id, answer]))
 
     def status(self) -> dict[str, Any]:
         latest, seen, stats = self.latest, self.last_seen_ns, self.task_stats
