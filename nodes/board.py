@@ -55,6 +55,7 @@ import can
 
 from network.can.dbc import DbcCodec
 from network.can.node_bus import WindowCanBus
+from network.errors import ConfigError
 from network.participant import Participant, RecordFile, run_file
 from network.scenario import section
 from network.window import CAN, READING, SIGNAL, Envelope, Step
@@ -69,8 +70,8 @@ from nodes.rtos.jobs import JobClock
 class KernelBoard(Participant):
     """A board with firmware on the RTOS kernel and one CAN controller (see the module doc)."""
 
-    #: KernelConfig's fields for this board (tick_hz, costs, SRAM, ...); the scenario's
-    #: ``[<node name>.kernel]`` table overrides them
+    #: KernelConfig's fields for this board (tick_hz, costs, SRAM, ...); with a class
+    #: ``role``, the scenario's ``[<role>.kernel]`` table overrides them
     kernel_settings: ClassVar[dict[str, Any]] = {}
     #: frames the RX FIFO holds before it overruns
     rx_fifo_depth: ClassVar[int] = 16
@@ -82,7 +83,12 @@ class KernelBoard(Participant):
 
     def __init__(self, scenario: dict[str, Any], run_dir: Path | None) -> None:
         own = section(scenario, self.role) if self.role else {}
-        self.kernel = Kernel(KernelConfig(**{**self.kernel_settings, **own.get("kernel", {})}))
+        settings = {**self.kernel_settings, **own.get("kernel", {})}
+        try:
+            config = KernelConfig(**settings)
+        except TypeError as err:            # a key KernelConfig does not have
+            raise ConfigError(f"{type(self).__name__} kernel settings: {err}") from None
+        self.kernel = Kernel(config)
         self.bus = WindowCanBus("can0", clock=lambda: self.kernel.now_ns, on_send=self.kernel.stop_after_instant)
         self.can = CanController(self.bus, self.rx_fifo_depth, lambda: self.kernel.now_ns)
         self.run_dir = run_dir

@@ -63,3 +63,14 @@ def test_uart_adc_i2c_and_can_of_a_board_on_the_kernel(tmp_path):
     frames = [line for line in (tmp_path / "run" / "can.log").read_text().splitlines() if " 400#" in line]
     assert len(frames) == 9 and " 400#0008 " in frames[0]
     assert board.status()["tasks"]["measure"]["releases"] == 9
+
+
+def test_a_kernel_setting_the_kernel_does_not_have_is_one_line(tmp_path):
+    import pytest
+
+    from network.errors import ConfigError
+
+    class Misconfigured(Listener):
+        kernel_settings = {"tick_hz": 1000, "tick_rate": 5}
+    with pytest.raises(ConfigError, match="Misconfigured kernel settings: .*tick_rate"):
+        Misconfigured(scenario={}, run_dir=None)
