@@ -53,16 +53,23 @@ class InlineTransport:
 
     def __init__(self, participants: list[Participant]) -> None:
         self.hosts = {p.role: ParticipantHost(p) for p in participants}
+        self._dead: list[str] = []
 
     def exchange(self, grants: dict[str, Grant]) -> dict[str, Done]:
         dones = {}
         for role, grant in grants.items():
             done = self.hosts[role].handle(decode_grant(encode_grant(grant)))
-            dones[role] = decode_done(encode_done(done))
+            try:
+                dones[role] = decode_done(encode_done(done))
+            except (OverflowError, TypeError, ValueError) as err:
+                # an answer msgpack cannot carry: a node process would die on it (a lost node)
+                log.error("%s: its answer does not encode (%s): lost, as its process would be", role, err)
+                self._dead.append(role)
         return dones
 
     def dead_roles(self) -> list[str]:
-        return []             # one process: nobody dies alone
+        """Those whose answer could not be sent (one process: nobody else dies alone)."""
+        return list(self._dead)
 
     def close(self) -> None:
         for host in self.hosts.values():

@@ -109,7 +109,12 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
             t0 = profile.add("codec", t0)
             done = host.handle(grant)
             t0 = profile.add("model", t0)
-            data = encode_done(done)
+            try:
+                data = encode_done(done)
+            except (OverflowError, TypeError, ValueError) as err:
+                # an answer msgpack cannot carry: this node leaves, a lost node to the hub
+                log.error("t=%d ns: the answer does not encode (%s); leaving the run", grant.t_end_ns, err)
+                break
             t0 = profile.add("codec", t0)
             done_pub.put(data)
             profile.add("zenoh_put", t0)
