@@ -81,7 +81,10 @@ def checked_robot(info: runs.RunInfo, robot: int | None) -> int:
 def goal_type(info: runs.RunInfo):
     """The node type that takes the run's goals (its class checks them)."""
     net = networks.of_run(info.run_dir)
-    return net.node(net.split(goal_role(info))[0]).cls
+    node = topologies.goal_node(net)
+    if node is None:
+        raise UserError(f"run {info.run_id}: network {net.name} has no node that takes goals")
+    return net.node(node).cls
 
 
 def goal_role(info: runs.RunInfo, robot: int = 1) -> str:

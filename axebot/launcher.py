@@ -27,7 +27,7 @@ import zenoh
 from axebot import foxglove_live, hosts, networks
 from network import access, fleet, keys, runs, scenario as scenarios, zenoh_config
 from network import topology as topology_of
-from network.topology import Topology, check_types
+from network.topology import Topology
 from network.errors import ConfigError, UserError
 from network.liveliness import AliveRoles
 from network.conductor import run_settings
@@ -242,7 +242,6 @@ def check_scenario_at_the_edge(scenario: dict[str, Any], topology: Topology | No
     name = scenario.get("name", "scenario")
     try:
         topology = topology or networks.of_scenario(scenario)
-        check_types(topology)
         for spec in topology.nodes:
             spec.cls.check_scenario(scenario)
         check_scenario(scenario, topology)
@@ -567,10 +566,7 @@ class Processes:
             return self._fail(failed[0], f"exited with code {self.procs[failed[0]].returncode}", say)
         runs.update_run(self.run_dir, state="finished")
         if self.lost:
-            try:
-                lost = json.loads((self.run_dir / run_files.FAILURE).read_text()).get("lost", [])
-            except (OSError, ValueError):
-                lost = []
+            lost = (run_files.read_json(self.run_dir, run_files.FAILURE) or {}).get("lost", [])
             said = ", ".join(f"{n['role']} at t={n['t_virtual_s']:.3f} s" for n in lost) or ", ".join(sorted(self.lost))
             say(f"axebot: the run went on without {said} (lost nodes, see failure.json)")
         self._summary_due = (say, json_summary)

@@ -436,10 +436,7 @@ class WebView:
                 "rays": rays(pose, raws, self.scenario) if pose else [], "path": path}
 
     def _failure(self) -> dict[str, Any] | None:
-        try:
-            return json.loads((self.run_dir / run_files.FAILURE).read_text())
-        except (OSError, ValueError):
-            return None
+        return run_files.read_json(self.run_dir, run_files.FAILURE)
 
     def goal(self, body: bytes) -> dict[str, Any]:
         robot, coordinates = goal_request(body, self.robots)

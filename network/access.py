@@ -38,7 +38,7 @@ def run_roles(run_dir: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
         net = topology.read(run_dir)
         scenario = json.loads((Path(run_dir) / run_files.SCENARIO).read_text())
         robots = fleet.robot_count(scenario)
-        inputs = tuple(net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes())
+        inputs = net.input_roles(robots)
     except (OSError, ValueError, ConfigError) as err:
         raise UserError(f"{run_dir}: not a prepared run ({err}); runs are made by 'axebot up' or "
                         "'axebot prepare'") from None

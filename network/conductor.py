@@ -194,6 +194,7 @@ class Conductor:
         self.pacer = pacer
         self.topology = media.topology
         self.roles = tuple(self.topology.roles(media.robots) if roles is None else roles)
+        self._robot_of = {role: self.topology.split(role)[1] for role in self.roles}
         self.passive = media.passive            # answers sample requests only; never sends by itself
         self.active = tuple(r for r in self.roles if r != self.passive)
         self.lost: dict[str, int] = {}  # a dead node: the instant it had reached (docs/design.md §1)
@@ -216,16 +217,13 @@ class Conductor:
         self._into = {q: [(p, d) for p, dst, d in edges if dst == q] for q in self.active}
         # a robot's nodes: the media join only those, so the shortest paths never leave them
         self._bus = {p: self.media.bus_index(p) for p in self.active}
-        self._group = {p: tuple(r for r in self.active if self._robot(r) == self._robot(p)) for p in self.active}
+        self._group = {p: tuple(r for r in self.active if self._robot_of[r] == self._robot_of[p]) for p in self.active}
         # each robot's message paths that avoid one of its nodes (None: all of them), for the
         # lookahead rules; per robot, so a fleet's planning does not scan every robot's paths
         self._edges = {(group, without): [(p, q, d) for p, q, d in edges
                                           if p in group and q in group and without not in (p, q)]
                        for group in set(self._group.values()) for without in (None, *group)}
         self._on_bus = [tuple(p for p in self.active if self._bus[p] == b) for b in range(len(self.media.buses))]
-
-    def _robot(self, role: str) -> int:
-        return self.topology.split(role)[1]
 
     def lose(self, role: str, reason: str) -> None:
         """A node's process is gone: a hardware fault of that node. It stays dead at the
@@ -377,7 +375,7 @@ class Conductor:
             earliest = self._earliest_activity(self._bounds())
             if any(max(self.clocks[r].reached_ns, earliest[r]) < t_read for r in readers if r not in waiting):
                 return
-        robots = [self._robot(r) for r in readers if waiting.get(r) == t_read]
+        robots = [self._robot_of[r] for r in readers if waiting.get(r) == t_read]
         self.media.request_samples(t_read, robots)
         self._asked = (t_read, robots)
         grants[self.passive] = self._grant(self.passive, t_read, inclusive=True)

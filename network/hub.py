@@ -192,7 +192,7 @@ class Hub:
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
         # an outside input for a node enters through the time master, which gives it its instant
-        for role in input_roles(self.topology, self.media.robots):
+        for role in self.topology.input_roles(self.media.robots):
             session.declare_queryable(keys.external_input(self.prefix, role),
                                       lambda query, role=role: self._inputs.put((role, query)))
         # a held run (the Python API's Network) waits at each instant its client names
@@ -356,11 +356,6 @@ class Hub:
             query.drop()
         self._waiting_inputs.clear()
         self._resources.close()
-
-
-def input_roles(net: topology.Topology, robots: int) -> list[str]:
-    """The roles outside inputs may be sent to: every robot's nodes whose type takes them."""
-    return [net.role(name, k) for k in range(1, robots + 1) for name in net.input_nodes()]
 
 
 PARENT_POLL_S = 0.2

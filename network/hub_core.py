@@ -36,10 +36,10 @@ class Forward(can.Listener):
     a bridge's mirror); what it forwards to is closed by its owner."""
 
     def __init__(self, deliver: Callable[[can.Message], None]) -> None:
-        self.on_message_received = deliver
+        self._deliver = deliver
 
-    def on_message_received(self, msg: can.Message) -> None:  # replaced per instance
-        raise NotImplementedError
+    def on_message_received(self, msg: can.Message) -> None:
+        self._deliver(msg)
 
 
 class HubCore:

@@ -70,6 +70,8 @@ class Media:
         # role -> (its name in the robot, robot index): looked up on every routed message
         self._where = {role: topology.split(role) for role in topology.roles(self.robots)}
         self._bus_of = {m: j for j, bus in enumerate(topology.can) for m in bus.members}
+        self._bus_index = {role: (robot - 1) * len(topology.can) + self._bus_of[name]
+                           for role, (name, robot) in self._where.items() if robot and name in self._bus_of}
         self._links_of = {m: [j for j, link in enumerate(topology.ethernet) if m in link.members]
                           for link in topology.ethernet for m in link.members}
         self.passive = topology.passive
@@ -89,9 +91,7 @@ class Media:
 
     def bus_index(self, role: str) -> int | None:
         """The index in ``buses`` of the CAN bus ``role`` is on, or None."""
-        name, robot = self._where.get(role, (role, 0))
-        j = self._bus_of.get(name)
-        return None if j is None or not robot else (robot - 1) * len(self.topology.can) + j
+        return self._bus_index.get(role)
 
     def robot_bus(self, robot: int, bus: str | None = None) -> int:
         """The index of robot ``robot``'s CAN bus named ``bus`` (default: its first)."""

@@ -140,16 +140,13 @@ class Topology:
             return stem, int(role[len(stem):])
         return role, 0
 
-    def node_of(self, role: str) -> NodeSpec | None:
-        name, _ = self.split(role)
-        try:
-            return self.node(name)
-        except KeyError:
-            return None
-
     def input_nodes(self) -> tuple[str, ...]:
         """The per-robot nodes whose type takes outside inputs."""
         return tuple(n.name for n in self.nodes if not n.shared and n.cls.takes_input())
+
+    def input_roles(self, robots: int) -> tuple[str, ...]:
+        """Every robot's roles that take outside inputs."""
+        return tuple(self.role(name, k) for k in range(1, robots + 1) for name in self.input_nodes())
 
     def readers(self) -> tuple[str, ...]:
         """The per-robot nodes that stop before each read of the passive participant."""
