@@ -10,7 +10,7 @@ Runs alternate so both see the same machine load; the ratio is reported per pair
 distributed run also gives the sync rounds per virtual second, the worst sample age and
 actuation delay, and where a round's wall time goes (every process writes its own
 ``profile/<role>.json``). ``--paced S`` adds one ``--speed 1`` run of S virtual seconds
-(``--paced-robots N``: a fleet of N) and reports its lag percentiles.
+(``--paced-robots N``: a fleet of N, each robot driving as in bench_fleet.py) and reports its lag percentiles.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--paced", type=float, default=0.0, help="virtual seconds of one --speed 1 run (0: none)")
     parser.add_argument("--paced-robots", type=int, default=1,
-                        help="robots in the --paced run (axebot up --robots N; default 1)")
+                        help="robots in the --paced run (bench_fleet.py's fleet scenario; default 1)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     rows, paced = [], None
@@ -88,7 +88,13 @@ def main() -> int:
                          "same_files": all((d_dir / f).read_bytes() == (i_dir / f).read_bytes() for f in
                                            (run_files.TELEMETRY, run_files.GROUND_TRUTH, run_files.CAN_LOG, TRACE_FILE))})
         if args.paced:
-            _, p = up(args.paced, Path(tmp) / "paced", "--speed", "1", "--robots", str(args.paced_robots))
+            fleet_args: tuple[str, ...] = ()
+            if args.paced_robots > 1:        # every robot with work of its own, as bench_fleet gives it
+                from bench_fleet import scenario_text
+                scenario = Path(tmp) / f"fleet{args.paced_robots}.toml"
+                scenario.write_text(scenario_text(args.paced_robots))
+                fleet_args = ("--scenario", str(scenario))
+            _, p = up(args.paced, Path(tmp) / "paced", "--speed", "1", *fleet_args)
             paced = {"virtual_s": args.paced, "robots": args.paced_robots, **p["paced_lag"],
                      "rounds_per_virtual_s": p["rounds_per_virtual_s"], "real_time_factor": p["real_time_factor"]}
     if args.json:
@@ -115,7 +121,8 @@ def main() -> int:
     if paced:
         print(f"\npaced --speed 1, {paced['robots']} robot(s), {paced['virtual_s']:g} virtual s: "
               f"lag p50 {paced['p50_ms']:.3f} ms, "
-              f"p99 {paced['p99_ms']:.3f} ms, max {paced['max_ms']:.3f} ms over {paced['samples']} rounds")
+              f"p99 {paced['p99_ms']:.3f} ms, max {paced['max_ms']:.3f} ms (at {paced['max_at_s']:.3f} virtual s) "
+              f"over {paced['samples']} rounds")
     return 0
 
 

@@ -189,6 +189,7 @@ class Hub:
         self._input_rate = RateGate(INPUT_RATE_PER_S, INPUT_BURST)
         self.inputs_refused = 0
         self._status_cache: tuple[int, dict[str, Any]] = (-1, {})
+        self.status_snapshots = 0           # how many rounds' snapshots status queries were answered from
         session.declare_queryable(keys.status(self.prefix, "hub"), self._status_queries.put)
         session.declare_queryable(keys.can_fault(self.prefix), self._faults.put)
         # an outside input for a node enters through the time master, which gives it its instant
@@ -307,6 +308,8 @@ class Hub:
                "tool_frames": self.tools.status(self.socketcands), "inputs_refused": self.inputs_refused,
                "malformed_dones": self.transport.malformed,
                "held_at_s": c.pause_ns / 1e9 if c.pause_ns is not None and c.finished() else None}
+        self.status_snapshots += 1
+        out["status_snapshots"] = self.status_snapshots
         self._status_cache = (c.seq, out)
         return out
 
@@ -341,6 +344,7 @@ class Hub:
         self.log.info("all nodes attached; conducting (event-driven windows)")
         reason = self.conductor.run(should_stop=self.stopping.is_set, hold=self._hold)
         stats = rounded({**self.status(), "ended_by": reason})
+        stats.pop("status_snapshots")      # how often the run was watched is not a result of the run
         # written before the nodes are told to stop: a node that exits now ends a run the hub recorded
         runs.write_atomic(self.run_dir / run_files.HUB_STATS, json.dumps(stats, indent=2, sort_keys=True) + "\n")
         # the nodes close their files at the same instant, whatever ended the run

@@ -132,9 +132,11 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
 
 
 def answer_status(queries: "queue.Queue[zenoh.Query]", key: str, participant) -> None:
-    """Answer every waiting status query; one that carries a payload (a status query takes
-    none) is refused with a reason and, on a node, counted as malformed."""
+    """Answer every waiting status query from one status (a flood costs one, not one per
+    query); one that carries a payload (a status query takes none) is refused with a reason
+    and, on a node, counted as malformed."""
     counter: MalformedCount | None = getattr(participant, "malformed", None)
+    text: str | None = None
     while True:
         try:
             query = queries.get_nowait()
@@ -144,12 +146,15 @@ def answer_status(queries: "queue.Queue[zenoh.Query]", key: str, participant) ->
             if counter is not None:
                 # a query has no virtual time: it is counted at the node's own instant
                 counter.drop("status_query", _node_time_ns(participant), "a status query takes no payload")
-            answer = {"ok": False, "error": "a status query takes no payload"}
+            query.reply(key, json.dumps({"ok": False, "error": "a status query takes no payload"}))
+            text = None                  # the malformed count in the status has changed
         else:
-            answer = participant.status()
-            if counter is not None:
-                answer["malformed"] = counter.status()
-        query.reply(key, json.dumps(answer))
+            if text is None:
+                answer = participant.status()
+                if counter is not None:
+                    answer["malformed"] = counter.status()
+                text = json.dumps(answer)
+            query.reply(key, text)
         query.drop()
 
 

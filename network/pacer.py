@@ -43,6 +43,7 @@ class Pacer:
         self._virtual_start_ns = 0
         self.lag_ns = 0
         self.max_lag_ns = 0
+        self.max_lag_at_ns = 0
         self._lags = [0] * LAG_BUCKETS
         self._warned = False
 
@@ -63,7 +64,8 @@ class Pacer:
             return
         lag = max(0, self.wall_virtual_ns() - horizon_ns)
         self.lag_ns = lag
-        self.max_lag_ns = max(self.max_lag_ns, lag)
+        if lag > self.max_lag_ns:
+            self.max_lag_ns, self.max_lag_at_ns = lag, horizon_ns
         self._lags[min(lag // LAG_BUCKET_NS, LAG_BUCKETS - 1)] += 1
         if falling_behind(lag) and not self._warned and self._log is not None:
             self._warned = True
@@ -75,7 +77,7 @@ class Pacer:
 
     def lag_percentiles(self) -> dict[str, float]:
         total = sum(self._lags)
-        out = {"samples": total, "max_ms": self.max_lag_ns / 1e6}
+        out = {"samples": total, "max_ms": self.max_lag_ns / 1e6, "max_at_s": self.max_lag_at_ns / 1e9}
         for name, q in (("p50_ms", 0.50), ("p99_ms", 0.99)):
             seen, rank = 0, q * total
             for i, n in enumerate(self._lags):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -162,3 +163,30 @@ def test_a_held_network_answers_status_at_the_held_instant(tmp_path):
         assert net.participants["psoc"]["alive"]
         with pytest.raises(UserError, match="a distributed Network"):
             net.step()
+
+
+@pytest.mark.slow
+def test_a_flood_of_status_queries_is_answered_from_one_snapshot_a_round(tmp_path):
+    """300 status queries at once, held and running: every one answered, and the hub builds
+    at most one snapshot per round for all of them (a flood does not slow virtual time)."""
+    from network import keys
+
+    def flood(session, key, n=300):
+        handlers = [session.get(key, timeout=60) for _ in range(n)]    # all asked before any is read
+        return [json.loads(r.ok.payload.to_bytes()) for h in handlers for r in h if r.ok is not None]
+
+    with Network(load_scenario("point", run={"duration_s": 5.0}), tmp_path / "run") as net:
+        net.run(until_s=1.0)
+        key = keys.status(net._info.key_prefix, "hub")
+        held = net._hub_status()
+        answers = flood(net._session, key)
+        assert len(answers) == 300 and all(a == answers[0] for a in answers)
+        assert answers[0]["status_snapshots"] == held["status_snapshots"]   # no round while held
+
+        with ThreadPoolExecutor(1) as pool:
+            running = pool.submit(flood, net._session, key)
+            assert net.run(until_s=3.0) == 3.0
+            answers = running.result(timeout=120)
+        after = net._hub_status()
+    assert len(answers) == 300 and all(1.0 <= a["t_virtual_s"] <= 3.0 for a in answers)
+    assert after["status_snapshots"] - held["status_snapshots"] <= after["rounds"] - held["rounds"] + 1

@@ -58,3 +58,16 @@ def test_a_mission_step_the_psoc_would_refuse_is_refused_before_the_run():
         load_scenario("idle", mission=[{"at_s": 0.1, "gains": gains(1.5)}])
     with pytest.raises(ConfigError, match=r"mission: the PSoC would refuse this goal: .*psoc\.limits\.goal_x_m"):
         load_scenario("idle", mission=[{"at_s": 0.1, "goal": [2.9, 0.0, 0.0]}])     # within the DBC's
+
+
+def test_a_fleet_goal_beyond_a_robots_limits_in_its_own_frame_is_one_line_and_leaves_nothing_open(tmp_path):
+    from harness.live_run import axebot as axebot_cli
+
+    # point's goal (2, 3) seen from robot 1 of four, which starts at x = -0.75: x = 2.75 > 2.7
+    out = axebot_cli("up", "--scenario", "point", "--robots", "4", "--inline", "--duration", "1",
+                     "--run-dir", str(tmp_path / "run"))
+    assert out.returncode != 0
+    assert out.stderr.strip().splitlines() == [
+        "axebot up: mission: the PSoC would refuse this goal: GoalPose.x = 2.75 outside [-2.7, 2.7] "
+        "(psoc.limits.goal_x_m) (a goal is sent in the odometry frame of a robot that starts at [-0.75, 0.0, 0.0])"]
+    assert not (tmp_path / "run").exists()

@@ -227,7 +227,9 @@ class NetpcAgent(Participant):
             try:
                 self._check_limits(kind, fields)
             except ValueError as err:
-                raise ConfigError(f"mission: {err}") from None
+                where = "" if self.frame.identity else (
+                    f" (a goal is sent in the odometry frame of a robot that starts at {list(self.frame.start)})")
+                raise ConfigError(f"mission: {err}{where}") from None
 
     def _check_limits(self, kind: str, fields: dict[str, Any]) -> None:
         """A command the PSoC would refuse is a ValueError here, before it is sent."""
