@@ -640,6 +640,8 @@ class LiveContext:
         self.socketcand = (info["socketcand"]["host"], info["socketcand"]["port"])
         self.sessions = {who: zenoh.open(zenoh_config.client_config(self.router, access.credential(run.run_dir, who)))
                          for who in ("tools", "plant", "psoc", "mbed", "netpc")}
+        # a node's credential holds its seal key too: what such a holder sends can be sealed
+        self.seals = {who: access.seal(run.run_dir, who) for who in ("plant", "psoc", "mbed", "netpc")}
 
     def close(self) -> None:
         for session in self.sessions.values():
@@ -648,20 +650,22 @@ class LiveContext:
 
 def zenoh_target(examples: int, ctx: LiveContext) -> Result:
     """Every key the run's credentials allow, with hostile payloads: each node's own ``done``
-    (with that node's credential) and, with the tools' credential, queries to every
+    (with that node's credential, sealed with its key or not) and, with the tools' credential, queries to every
     ``status``, ``netpc/input`` and ``hub/can/fault``. Each example is a batch sent at once;
     every query must get a JSON object back."""
     roles = ("hub", "plant", "psoc", "mbed", "netpc")
     keys = [("put", r) for r in ("plant", "psoc", "mbed", "netpc")] + [("status", r) for r in roles] \
         + [("get", "netpc/input"), ("get", "hub/can/fault")]
-    strategy = st.lists(st.tuples(st.sampled_from(keys), hostile_payloads), min_size=1, max_size=12)
+    strategy = st.lists(st.tuples(st.sampled_from(keys), hostile_payloads, st.booleans()), min_size=1, max_size=12)
     tools = ctx.sessions["tools"]
 
     def body(batch, result: Result) -> int:
+        from network.seal import DONE
         pending = []
-        for (how, where), payload in batch:
+        for (how, where), payload, sealed in batch:
             if how == "put":
-                ctx.sessions[where].put(f"{ctx.prefix}/{where}/done", payload)
+                ctx.sessions[where].put(f"{ctx.prefix}/{where}/done",
+                                        ctx.seals[where].close(DONE, payload) if sealed else payload)
             else:
                 key = f"{ctx.prefix}/{where}/status" if how == "status" else f"{ctx.prefix}/{where}"
                 pending.append((key, tools.get(key, payload=payload, timeout=10)))

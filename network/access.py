@@ -11,7 +11,10 @@ liveliness token; tools may only ask (status, the input of a node that takes inp
 watch liveliness. Everything else is denied. A process without the run's
 credentials cannot even connect. A relay (network/relay.py, a router between sites) has
 its own user, made only for a run prepared with one; the hub lets it carry what any node or tool behind it may, and the relay
-itself holds each of those to its own part with the same list. Rules: https://zenoh.io/docs/manual/access-control
+itself holds each of those to its own part with the same list. What a link may carry is
+not who wrote it: each node's windows are also sealed with a key of its own
+(network/seal.py), so a relay can carry a node's answers but not forge them.
+Rules: https://zenoh.io/docs/manual/access-control
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from pathlib import Path
 from network import fleet, topology
 from network.errors import ConfigError, UserError
 from network import run_files
+from network.seal import Seal
 
 TOOLS = "tools"
 RELAY = "relay"
@@ -50,9 +54,12 @@ def create(run_dir: Path, relay: bool = False) -> None:
     relay only where the run has one (``axebot prepare --relay-listen``): a credential
     that exists in no run cannot be stolen from it."""
     folder = private_folder(run_dir / CREDENTIALS_DIR)
-    users = {name: secrets.token_urlsafe(24) for name in (*run_roles(run_dir)[0], TOOLS, *([RELAY] if relay else []))}
+    nodes = run_roles(run_dir)[0]
+    users = {name: secrets.token_urlsafe(24) for name in (*nodes, TOOLS, *([RELAY] if relay else []))}
     for name, password in users.items():
-        write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password}) + "\n")
+        # a node's seal key (network/seal.py) is known to the hub and that node alone
+        seal = {"seal_key": secrets.token_hex(32)} if name in nodes else {}
+        write_private(folder / f"{name}.json", json.dumps({"user": name, "password": password, **seal}) + "\n")
     write_private(folder / DICTIONARY_FILE, "".join(f"{u}:{p}\n" for u, p in users.items()))
 
 
@@ -71,6 +78,17 @@ def credential(run_dir: Path, name: str) -> tuple[str, str]:
                         "(runs are made by 'axebot up' or 'axebot prepare')") from None
     except (ValueError, KeyError, TypeError):
         raise UserError(f"{path}: not a credential file") from None
+
+
+def seal(run_dir: Path, role: str) -> Seal:
+    """The seal of ``role``'s windows, from its credential file."""
+    path = Path(run_dir) / CREDENTIALS_DIR / f"{role}.json"
+    credential(run_dir, role)                 # missing or not a credential: said by that check
+    try:
+        return Seal(role, bytes.fromhex(json.loads(path.read_text())["seal_key"]))
+    except (KeyError, TypeError, ValueError):
+        raise UserError(f"{path}: no seal key for {role}'s windows (a credential made before seals; "
+                        "prepare the run again)") from None
 
 
 def dictionary_file(run_dir: Path) -> Path:

@@ -39,6 +39,7 @@ from network.rate import RateGate
 from network.node_process import answer_status
 from network.process import base_arguments, open_session, read_scenario, resolve_endpoints, setup_logging, stop_event
 from network.rounding import rounded
+from network.seal import DONE, GRANT, Seal
 from network.window import Done, Envelope, Grant, ProtocolError, decode_done, encode_grant
 from network import run_files
 
@@ -52,18 +53,20 @@ WINDOW_TIMEOUT_S = 30.0
 class ZenohTransport:
     """Grants out on ``<prefix>/<role>/grant``, answers back on ``<prefix>/<role>/done``.
 
-    A malformed answer is counted, logged and dropped; only an answer to the grant
-    that role was sent counts."""
+    Each role's grants and answers are sealed with its own key (network/seal.py). A
+    malformed or unsealed answer is counted, logged and dropped; only an answer to the
+    grant that role was sent counts."""
 
-    def __init__(self, session: zenoh.Session, prefix: str, roles: tuple[str, ...],
+    def __init__(self, session: zenoh.Session, prefix: str, seals: dict[str, Seal],
                  log: logging.Logger) -> None:
-        self.roles = roles
+        self.roles = tuple(seals)
+        self._seals = seals
         self._log = log
         self.malformed = 0
         self._publishers = {
             role: session.declare_publisher(keys.grant(prefix, role), express=True,
                                             congestion_control=zenoh.CongestionControl.BLOCK)
-            for role in roles}
+            for role in self.roles}
         self._answers: queue.SimpleQueue = queue.SimpleQueue()
         session.declare_subscriber(keys.done(prefix), lambda s: self._answers.put((str(s.key_expr), s.payload.to_bytes())))
         self._watch = AliveRoles(session, prefix)
@@ -80,7 +83,7 @@ class ZenohTransport:
     def exchange(self, grants: dict[str, Grant]) -> dict[str, Done]:
         seq = next(iter(grants.values())).seq
         for role, grant in grants.items():
-            self._publishers[role].put(encode_grant(grant))
+            self._publishers[role].put(self._seals[role].close(GRANT, encode_grant(grant)))
         dones: dict[str, Done] = {}
         deadline = time.monotonic() + WINDOW_TIMEOUT_S
         while len(dones) < len(grants):
@@ -98,7 +101,10 @@ class ZenohTransport:
                 continue
             key, payload = answer
             try:
-                done = decode_done(payload)
+                seal = self._seals.get(keys.done_role(key))
+                if seal is None:
+                    raise ProtocolError("an answer on no role's key")
+                done = decode_done(seal.open(DONE, payload))
             except ProtocolError as err:
                 self.malformed += 1
                 self._log.warning("dropped a message on %s: %s", key, err)
@@ -142,8 +148,9 @@ class Hub:
         scenario = read_scenario(self.run_dir)
         self.topology = topology.read(self.run_dir)
         topology.check_types(self.topology)
-        self.transport = ZenohTransport(session, self.prefix, self.topology.roles(fleet.robot_count(scenario)),
-                                        self.log)
+        self.transport = ZenohTransport(session, self.prefix,
+                                        {role: access.seal(self.run_dir, role)
+                                         for role in self.topology.roles(fleet.robot_count(scenario))}, self.log)
         end_ns = int(round(args.duration * 1e9)) if args.duration else None   # 0 or none: until stopped
         # what the hub opens is closed in reverse order, also when a later step fails
         self._resources = ExitStack()

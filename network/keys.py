@@ -33,6 +33,12 @@ def done(prefix_: str, role: str = "*") -> str:
     return f"{prefix_}/{role}/done"
 
 
+def done_role(key: str) -> str:
+    """The role whose ``done`` key this is."""
+    parts = key.rsplit("/", 2)
+    return parts[-2] if len(parts) == 3 and parts[-1] == "done" else ""
+
+
 def status(prefix_: str, role: str = "*") -> str:
     return f"{prefix_}/{role}/status"
 

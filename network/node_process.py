@@ -20,13 +20,14 @@ import time
 
 import zenoh
 
-from network import fleet, keys, topology
+from network import access, fleet, keys, topology
 from network.errors import ConfigError, UserError
 from network.host import ParticipantHost
 from network.malformed import MalformedCount
 from network.process import (base_arguments, client_config_for, open_session, read_scenario, resolve_endpoints,
                              setup_logging, stop_event)
 from network.profile import WallProfile
+from network.seal import DONE, GRANT
 from network.window import ProtocolError, decode_grant, encode_done
 
 POLL_S = 0.05
@@ -77,6 +78,12 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
     status_key = keys.status(prefix, role)
     token = None
 
+    try:
+        seal = access.seal(args.run_dir, role)
+    except UserError as err:
+        log.error("%s", err)
+        return 2
+    last_seq = -1
     session = open_session(role, args.run_dir, client_config_for(args.run_dir, args.router, role))
     try:
         session.declare_subscriber(keys.grant(prefix, role), lambda s: grants.put(s.payload.to_bytes()))
@@ -101,10 +108,13 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
             finally:
                 t0 = profile.add("wait", t0)
             try:
-                grant = decode_grant(data)
+                grant = decode_grant(seal.open(GRANT, data))
+                if grant.seq <= last_seq:
+                    raise ProtocolError(f"grant {grant.seq} again (ran {last_seq} already)")
             except ProtocolError as err:      # not from the hub's conductor: dropped
                 participant.malformed.drop("grant", t_ns, str(err))
                 continue
+            last_seq = grant.seq
             t0 = profile.add("codec", t0)
             done = host.handle(grant)
             t0 = profile.add("model", t0)
@@ -115,7 +125,7 @@ def main(node: str | None = None, argv: list[str] | None = None) -> int:
                 log.error("t=%d ns: the answer does not encode (%s); leaving the run", grant.t_end_ns, err)
                 break
             t0 = profile.add("codec", t0)
-            done_pub.put(data)
+            done_pub.put(seal.close(DONE, data))
             profile.add("zenoh_put", t0)
             profile.windows += 1
             t_ns = grant.t_end_ns

@@ -15,6 +15,7 @@ import pytest
 
 from network import access, keys, run_files, zenoh_config
 from network.conductor import ParticipantFailed
+from network.seal import DONE, GRANT
 from network.window import CAN, REPLY, SIGNAL, Done, Envelope, decode_grant, encode_done
 from harness import fuzz_campaign as fc
 from harness.live_run import LiveRun, wait_for
@@ -73,9 +74,10 @@ def test_a_sessions_answer_with_the_nodes_own_credential_unplugs_that_node_of_a_
         pid = info["pids"][role]
         grants, fresh = [], threading.Event()
         session = zenoh.open(zenoh_config.client_config(info["router"], access.credential(run.run_dir, role)))
+        seal = access.seal(run.run_dir, role)      # the credential file holds the node's seal key
         try:
             def on_grant(sample):
-                grants.append(decode_grant(sample.payload.to_bytes()))
+                grants.append(decode_grant(seal.open(GRANT, sample.payload.to_bytes())))
                 fresh.set()
             session.declare_subscriber(keys.grant(info["key_prefix"], role), on_grant)
             assert fresh.wait(30)
@@ -84,8 +86,8 @@ def test_a_sessions_answer_with_the_nodes_own_credential_unplugs_that_node_of_a_
             while fresh.wait(1.0):
                 fresh.clear()
             grant = grants[-1]
-            session.put(keys.done(info["key_prefix"], role), encode_done(
-                Done(grant.seq, role, [item], None, grant.t_end_ns, grant.t_end_ns)))
+            session.put(keys.done(info["key_prefix"], role), seal.close(DONE, encode_done(
+                Done(grant.seq, role, [item], None, grant.t_end_ns, grant.t_end_ns))))
             assert wait_for(lambda: (run.run_dir / run_files.FAILURE).exists(), 30)
         finally:
             session.close()

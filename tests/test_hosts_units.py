@@ -175,3 +175,32 @@ def test_a_relay_credential_exists_only_in_a_run_prepared_with_a_relay(tmp_path)
                  "--relay-listen", "tls/10.213.0.9:7448")
     assert out.returncode == 0, out.stderr
     assert access.credential(tmp_path / "relayed", access.RELAY)[0] == "relay"
+
+
+def test_each_nodes_seal_key_is_in_its_own_credential_alone(tmp_path):
+    """A node's windows are sealed with a key only the hub and that node hold: not in the
+    router's user list a relay's site gets, not in the relay's or the tools' credential, and
+    different for every node; what one node's key seals, no other key opens."""
+    from harness.live_run import axebot
+    from network.seal import DONE, Seal
+    from network.window import ProtocolError
+    out = axebot("prepare", "--run-dir", str(tmp_path / "r"), "--router", "tcp/127.0.0.1:7447",
+                 "--socketcand-port", "29536", "--run-id", "r", "--listen", "tls/10.213.0.1:7448",
+                 "--relay-listen", "tls/10.213.0.9:7448")
+    assert out.returncode == 0, out.stderr
+    run = tmp_path / "r"
+    roles = access.run_roles(run)[0]
+    keys = {role: json.loads((run / "credentials" / f"{role}.json").read_text())["seal_key"] for role in roles}
+    assert len(set(keys.values())) == len(roles) and all(len(k) == 64 for k in keys.values())
+    others = [(run / "credentials" / name).read_text() for name in ("router_users.txt", "relay.json", "tools.json")]
+    assert not any(key in text for key in keys.values() for text in others)
+    for who in (access.RELAY, access.TOOLS):
+        with pytest.raises(UserError, match="no seal key"):
+            access.seal(run, who)
+    sealed = access.seal(run, "psoc").close(DONE, b"an answer")
+    assert access.seal(run, "psoc").open(DONE, sealed) == b"an answer"
+    for role in set(roles) - {"psoc"}:
+        with pytest.raises(ProtocolError, match="not sealed with psoc's key"):
+            Seal("psoc", bytes.fromhex(keys[role])).open(DONE, sealed)
+    with pytest.raises(ProtocolError):
+        access.seal(run, "psoc").open(b"grant", sealed)          # a done is never taken for a grant

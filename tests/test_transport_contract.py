@@ -9,6 +9,7 @@ participants must see the same run on each.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import logging
 import queue
 import socket
@@ -23,7 +24,8 @@ from network.host import InlineTransport, ParticipantHost
 from network.hub import ZenohTransport
 from network.media import Media
 from network.pacer import Pacer
-from network.window import decode_grant, encode_done
+from network.seal import DONE, GRANT, Seal
+from network.window import Done, decode_grant, encode_done
 from tests.conftest import MS
 from tests.test_window_protocol import SCENARIO, Plant, Reader, Scripted, _network
 
@@ -47,8 +49,14 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _serve(part, session: zenoh.Session, stop: threading.Event) -> None:
-    """A node process's loop in a thread: each grant to the role through its host, the answer back."""
+def _seal(role: str) -> Seal:
+    return Seal(role, hashlib.sha256(role.encode()).digest())
+
+
+def _serve(part, session: zenoh.Session, stop: threading.Event, forge_with: Seal | None = None) -> None:
+    """A node process's loop in a thread: each grant to the role through its host, the answer back,
+    both sealed with the role's key as a node process does."""
+    seal = _seal(part.role)
     host = ParticipantHost(part)
     grants: queue.SimpleQueue[bytes] = queue.SimpleQueue()
     session.declare_subscriber(keys.grant(PREFIX, part.role), lambda s: grants.put(s.payload.to_bytes()))
@@ -61,13 +69,18 @@ def _serve(part, session: zenoh.Session, stop: threading.Event) -> None:
                 data = grants.get(timeout=0.05)
             except queue.Empty:
                 continue
-            done.put(encode_done(host.handle(decode_grant(data))))
+            grant = decode_grant(seal.open(GRANT, data))
+            if forge_with is not None:       # an answer to this very grant, first, from a link in between
+                done.put(forge_with.close(DONE, encode_done(Done(grant.seq, part.role, error="forged"))))
+            done.put(seal.close(DONE, encode_done(host.handle(grant))))
     finally:
         token.undeclare()
 
 
 @contextlib.contextmanager
-def over_zenoh(parts):
+def over_zenoh(parts, forged: dict[str, Seal] | None = None):
+    """``forged``: roles whose every answer is preceded by a forged one, sealed with the key given."""
+    forged = forged or {}
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     stop = threading.Event()
     with contextlib.ExitStack() as stack:
@@ -76,12 +89,13 @@ def over_zenoh(parts):
         threads = []
         for part in parts:
             session = stack.enter_context(zenoh.open(zenoh_config.client_config(endpoint)))
-            threads.append(threading.Thread(target=_serve, args=(part, session, stop), daemon=True))
+            threads.append(threading.Thread(target=_serve, args=(part, session, stop, forged.get(part.role)),
+                                            daemon=True))
         stack.callback(lambda: [t.join(10) for t in threads])
         stack.callback(stop.set)
         for t in threads:
             t.start()
-        transport = ZenohTransport(hub, PREFIX, tuple(p.role for p in parts), logging.getLogger("contract"))
+        transport = ZenohTransport(hub, PREFIX, {p.role: _seal(p.role) for p in parts}, logging.getLogger("contract"))
         transport.wait_attached(ATTACH_TIMEOUT_S, stop)
         yield transport
 
@@ -129,3 +143,24 @@ def test_no_participant_is_lost_in_a_clean_run(transport):
     with transport(parts) as carrier:
         Conductor(carrier, Media(_network(), SCENARIO, 5), ConductorConfig(END_NS), Pacer(None)).run()
         assert carrier.dead_roles() == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", ["another role's", "no"])
+def test_an_answer_not_sealed_with_the_roles_key_is_dropped_and_counted(key):
+    """What a link in between (a relay) could send as a node: an answer to the very grant
+    the hub waits on, before the node's own. With any key but the node's it is counted and
+    dropped, and the run is the inline run."""
+    seed = 11
+    reference = scripted(seed)
+    _, inline_conductor = run_through(inline, reference, seed)
+    parts = scripted(seed)
+    wrong = _seal("mbed") if key == "another role's" else Seal("psoc", bytes(32))
+    media = Media(_network(), SCENARIO, seed)
+    with over_zenoh(parts, forged={"psoc": wrong}) as carrier:
+        conductor = Conductor(carrier, media, ConductorConfig(END_NS), Pacer(None))
+        conductor.run()
+        psoc_windows = conductor.clocks["psoc"].grants
+        assert carrier.malformed == psoc_windows > 0
+    assert [p.log for p in parts[1:]] == [p.log for p in reference[1:]]
+    assert (conductor.t_ns, conductor.seq) == (inline_conductor.t_ns, inline_conductor.seq)
