@@ -230,7 +230,8 @@ def robot_run(run_dir: Path, scenario: dict[str, Any], robot: int = 1) -> RobotR
     (``network.fleet.robot_dir``), its mission steps and the CLI's commands for it."""
     files = robot_dir(run_dir, robot)
     # the last rows, each table read once a row at a time: a run of any length in flat memory
-    last_truth = last_row(files / run_files.GROUND_TRUTH)
+    # a network without a world (no passive node) keeps no ground_truth.csv
+    last_truth = last_row(files / run_files.GROUND_TRUTH) if (files / run_files.GROUND_TRUTH).exists() else None
     # a network whose goal node keeps no telemetry.csv (the AxeBot's NetPC does) has no odometry here
     last_telemetry = last_row(files / run_files.TELEMETRY) if (files / run_files.TELEMETRY).exists() else None
     gt = {k: last_truth[k] for k in POSE_KEYS} if last_truth else None
