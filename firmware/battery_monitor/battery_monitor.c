@@ -9,6 +9,7 @@
    which counts it and releases the buffer. UART0 logs a line at start and every second.
    Integer arithmetic only: the charge is kept in parts per billion. */
 #include "lpc17xx.h"
+#include "uart0.h"
 
 #define CCLK_HZ        100000000u
 #define TIMER_PCLK_HZ  (CCLK_HZ / 4)            /* PCLKSEL0 reset value: CCLK/4 */
@@ -26,32 +27,11 @@ static volatile uint32_t reports, rx_frames;
 static uint64_t charge_ppb = 1000000000ull;
 static int alarmed;
 
-static void uart_puts(const char *s)
-{
-    for (; *s; s++) {
-        while (!(U0LSR & LSR_THRE)) { }
-        U0RBR_THR = (uint8_t)*s;
-    }
-}
-
-static void uart_putu(uint32_t v)
-{
-    char buf[11];
-    int i = 10;
-    buf[i] = 0;
-    do { buf[--i] = (char)('0' + v % 10); v /= 10; } while (v && i);
-    uart_puts(&buf[i]);
-}
-
 static void uart_init(void)
 {
-    /* 115200 baud from PCLK = 25 MHz: DL = 9 and DIVADDVAL/MULVAL = 1/2 (UM10360's fractional divider) */
-    U0LCR = 0x83;                /* 8N1, DLAB */
-    U0DLL = 9;
-    U0DLM = 0;
-    U0FDR = (2u << 4) | 1u;      /* 25e6 / (16 * 9 * 1.5) = 115741 baud */
-    U0LCR = 0x03;
-    U0FCR = 0x07;
+    /* 115200 baud from PCLK = 25 MHz: DL = 9 and DIVADDVAL/MULVAL = 1/2 (UM10360's fractional divider):
+       25e6 / (16 * 9 * 1.5) = 115741 baud */
+    uart0_init(9, (2u << 4) | 1u);
 }
 
 static void can_init(void)
@@ -118,16 +98,16 @@ void TIMER0_IRQHandler(void)
     reports++;
     if (low && !alarmed) {
         alarmed = 1;
-        uart_puts("LOW VOLTAGE\r\n");
+        uart0_puts("LOW VOLTAGE\r\n");
     }
     if (reports % 10 == 0) {
-        uart_puts("t=");
-        uart_putu(reports / 10);
-        uart_puts("s mV=");
-        uart_putu(mv);
-        uart_puts(" rx=");
-        uart_putu(rx_frames);
-        uart_puts("\r\n");
+        uart0_puts("t=");
+        uart0_putu(reports / 10);
+        uart0_puts("s mV=");
+        uart0_putu(mv);
+        uart0_puts(" rx=");
+        uart0_putu(rx_frames);
+        uart0_puts("\r\n");
     }
 }
 
@@ -142,7 +122,7 @@ void CAN_IRQHandler(void)
 int main(void)
 {
     uart_init();
-    uart_puts("battery monitor up\r\n");
+    uart0_puts("battery monitor up\r\n");
     can_init();
     timer_init();
     for (;;)

@@ -28,6 +28,8 @@
 #define T0PR       REG(0x4000400C)
 #define T0MCR      REG(0x40004014)
 #define T0MR0      REG(0x40004018)
+#define T_MCR_MR0I 1u
+#define T_MCR_MR0R 2u
 
 /* GPIO (ch. 9) */
 #define FIO1DIR    REG(0x2009C020)
@@ -51,6 +53,18 @@
 #define CAN1TID1   REG(0x40044034)
 #define CAN1TDA1   REG(0x40044038)
 #define CAN1TDB1   REG(0x4004403C)
+/* transmit buffer n (1-3): TFIn, TIDn, TDAn, TDBn, 0x10 bytes apart from TFI1 */
+#define CAN1TFI(n) REG(0x40044030 + 0x10 * ((n) - 1))
+#define CAN1TID(n) REG(0x40044034 + 0x10 * ((n) - 1))
+#define CAN1TDA(n) REG(0x40044038 + 0x10 * ((n) - 1))
+#define CAN1TDB(n) REG(0x4004403C + 0x10 * ((n) - 1))
+#define CAN_GSR_RBS 1u
+#define CAN_RFS_RTR (1u << 30)
+#define CAN_RFS_FF  (1u << 31)
+#define CAN_IER_RIE 1u
+#define CAN_IER_TIE1 (1u << 1)
+#define CAN_IER_TIE2 (1u << 9)
+#define CAN_IER_TIE3 (1u << 10)
 #define CAN_SR_TBS1 (1u << 2)
 #define CAN_CMR_TR_STB1 0x21u
 #define CAN_CMR_RRB 0x04u
