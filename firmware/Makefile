@@ -5,7 +5,7 @@ CFLAGS := -mcpu=cortex-m3 -mthumb -Os -g -Wall -Wextra -Werror -ffreestanding -f
 LDFLAGS := -nostartfiles -Tcommon/lpc1768.ld -Wl,--gc-sections -specs=nano.specs -specs=nosys.specs
 BUILD := build
 
-ELFS := $(BUILD)/battery_monitor.elf $(BUILD)/irq_timing.elf $(BUILD)/spin.elf $(BUILD)/fault.elf
+ELFS := $(BUILD)/battery_monitor.elf $(BUILD)/irq_timing.elf $(BUILD)/spin.elf $(BUILD)/fault.elf $(BUILD)/emac_echo.elf
 
 .PHONY: all clean
 all: $(ELFS)
@@ -25,6 +25,10 @@ $(BUILD)/spin.elf: tests/spin.S common/startup.c common/lpc1768.ld
 $(BUILD)/fault.elf: tests/fault.S common/startup.c common/lpc1768.ld
 	@mkdir -p $(BUILD)
 	$(CC) $(CFLAGS) $(LDFLAGS) -o $@ tests/fault.S common/startup.c
+
+$(BUILD)/emac_echo.elf: tests/emac_echo.c common/startup.c common/lpc17xx.h common/lpc1768.ld
+	@mkdir -p $(BUILD)
+	$(CC) $(CFLAGS) $(LDFLAGS) -o $@ tests/emac_echo.c common/startup.c
 
 clean:
 	rm -rf $(BUILD)

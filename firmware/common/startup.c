@@ -21,6 +21,7 @@ void TIMER1_IRQHandler(void) WEAK_ALIAS;
 void TIMER2_IRQHandler(void) WEAK_ALIAS;
 void TIMER3_IRQHandler(void) WEAK_ALIAS;
 void CAN_IRQHandler(void) WEAK_ALIAS;
+void ENET_IRQHandler(void) WEAK_ALIAS;
 
 __attribute__((section(".vectors"), used))
 void (*const vector_table[16 + 35])(void) = {
@@ -29,7 +30,7 @@ void (*const vector_table[16 + 35])(void) = {
     SVC_Handler, Default_Handler, 0, PendSV_Handler, SysTick_Handler,
     [16 + 1] = TIMER0_IRQHandler, [16 + 2] = TIMER1_IRQHandler,
     [16 + 3] = TIMER2_IRQHandler, [16 + 4] = TIMER3_IRQHandler,
-    [16 + 25] = CAN_IRQHandler,
+    [16 + 25] = CAN_IRQHandler, [16 + 28] = ENET_IRQHandler,
 };
 
 void Reset_Handler(void)

@@ -15,14 +15,22 @@ Its settings (the network description's ``settings`` of the node)::
   whose ``bitrate`` the firmware's BTR must give;
 - ``gdb_port``: a GDB remote stub on 127.0.0.1 at this port (default none; 0 picks a free
   port, shown in the status); while the debugger holds the core, virtual time stands still;
-- ``gdb_wait``: true holds the core at reset until a debugger attaches and continues.
+- ``gdb_wait``: true holds the core at reset until a debugger attaches and continues;
+- ``ethernet``: the EMAC's side of the Ethernet link the network description puts the node
+  on, a table of ``peer`` (the link member its frames go to; default: the one other member
+  of the first ``[[ethernet]]`` link listing this node), ``mac`` and ``ip`` (the node's,
+  default ``02:00:00:00:00:02`` and ``192.168.0.2``), ``peer_mac`` and ``peer_ip`` (default
+  ``02:00:00:00:00:01``, ``192.168.0.1``) and ``port`` (the UDP port at both ends, default
+  5000). A link message is one UDP datagram in an Ethernet II frame between these
+  (:mod:`nodes.cortex_m3.lpc17xx.emac`).
 
 The part: 512 KB flash at 0, 32 KB SRAM at 0x10000000, 32 KB AHB SRAM at 0x2007C000, the
 System Control Space (NVIC, SysTick, SCB), and the LPC17xx peripherals of
 :mod:`nodes.cortex_m3.lpc17xx` (CAN1 on the network's bus, UART0 into ``<node>_uart.log``,
-the four timers, GPIO, the clock dividers); other peripheral addresses are plain memory.
+the four timers, GPIO, the clock dividers, the Ethernet MAC on the network's link); other
+peripheral addresses are plain memory.
 
-The node ends its window after the instant of a CAN send and tells the conductor the
+The node ends its window after the instant of a CAN or Ethernet send and tells the conductor the
 firmware's next event (a timer match, SysTick, a transmit completing) as its lookahead
 while the core sleeps in ``WFI`` or an idle loop, so quiet firmware costs no rounds. A core
 that locks up (a fault in the HardFault handler, or no handler) stays silent; the status
@@ -40,16 +48,18 @@ from network.can.node_bus import from_wire, to_wire
 from network.errors import ConfigError
 from network.participant import Participant, RecordFile, run_file
 from network.scenario import check_keys, require_number, section
-from network.window import CAN, NEVER_NS, Envelope, Step
+from network.window import CAN, ETH, NEVER_NS, Envelope, Step
 from nodes.cortex_m3.core import NEVER, Core, MemoryRegion
 from nodes.cortex_m3.elf_image import ElfImage
 from nodes.cortex_m3.lpc17xx.can import AcceptanceFilter, LpcCan
+from nodes.cortex_m3.lpc17xx.emac import Dma, LpcEmac
+from nodes.cortex_m3.lpc17xx.ethernet_side import EthernetSide
 from nodes.cortex_m3.lpc17xx.gpio import LpcGpio
 from nodes.cortex_m3.lpc17xx.syscon import SystemControlBlock
 from nodes.cortex_m3.lpc17xx.timer import LpcTimer
 from nodes.cortex_m3.lpc17xx.uart import LpcUart
 
-SETTINGS = ("elf", "clock_hz", "can_bus", "gdb_port", "gdb_wait")
+SETTINGS = ("elf", "clock_hz", "can_bus", "gdb_port", "gdb_wait", "ethernet")
 LPC1768_MEMORY = [MemoryRegion("flash", 0x00000000, 0x80000), MemoryRegion("sram", 0x10000000, 0x8000),
                   MemoryRegion("boot-rom", 0x1FFF0000, 0x2000), MemoryRegion("ahb-sram", 0x2007C000, 0x8000),
                   MemoryRegion("gpio", 0x2009C000, 0x4000), MemoryRegion("apb", 0x40000000, 0x100000),
@@ -84,7 +94,10 @@ class CortexM3Node(Participant):
         self.uart = LpcUart(core, lambda: self.syscon.pclk_hz("uart0"), self._uart_bytes)
         self.timers = [LpcTimer(core, i, lambda i=i: self.syscon.pclk_hz(f"timer{i}")) for i in range(4)]
         self.gpio = LpcGpio(core)
-        for device in (self.syscon, self.acf, self.can, self.uart, *self.timers, self.gpio):
+        self.ethernet = EthernetSide(settings.get("ethernet", {}), scenario, run_dir)
+        self.emac = LpcEmac(core, Dma(core.uc.mem_read, core.uc.mem_write), self._send_datagram,
+                            lambda: self.ethernet.station, lambda: self.ethernet.peer)
+        for device in (self.syscon, self.acf, self.can, self.uart, *self.timers, self.gpio, self.emac):
             core.add_device(device)
         self._rx_seq = 0
         self.in_advance = False
@@ -115,8 +128,18 @@ class CortexM3Node(Participant):
 
     # ------------------------------------------------------------------ media
     def _send_frame(self, msg: can.Message) -> None:
+        self._send(CAN, to_wire(msg))
+
+    def _send_datagram(self, data: bytes) -> None:
+        peer = self.ethernet.peer_name(self.role)
+        if peer is None:
+            self.ethernet.unrouted += 1
+            return
+        self._send(ETH, [self.ethernet.own_name(self.role), peer, data])
+
+    def _send(self, kind: str, payload) -> None:
         t_ns = self.now_ns
-        self._outbox.append(Envelope(t_ns, CAN, to_wire(msg)))
+        self._outbox.append(Envelope(t_ns, kind, payload))
         self.core.cut_cycle = min(self.core.cut_cycle, self.cycles_at(t_ns + 1))
         self.core.stop_slice()
 
@@ -133,6 +156,9 @@ class CortexM3Node(Participant):
             self.can.frame_arrives(from_wire(env.payload, env.t_ns))
         return arrive
 
+    def _datagram_arrives(self, data: bytes):
+        return lambda: self.emac.message_arrives(data)
+
     # ------------------------------------------------------------------ the participant
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
         core = self.core
@@ -141,6 +167,11 @@ class CortexM3Node(Participant):
                 self._rx_seq += 1
                 core.schedule(f"rx{self._rx_seq:012d}", max(core.cycle, self.cycles_at(env.t_ns)),
                               self._frame_arrives(env))
+            elif env.kind == ETH and isinstance(env.payload, (list, tuple)) and len(env.payload) == 3 \
+                    and isinstance(env.payload[2], bytes):
+                self._rx_seq += 1
+                core.schedule(f"rx{self._rx_seq:012d}", max(core.cycle, self.cycles_at(env.t_ns)),
+                              self._datagram_arrives(env.payload[2]))
             else:
                 self.malformed.drop("envelope", env.t_ns, f"a {env.kind} envelope the board has no input for")
         core.cut_cycle = NEVER
@@ -173,7 +204,7 @@ class CortexM3Node(Participant):
                                else "running"}
         if core.lockup:
             out["lockup"] = core.lockup
-        for device in (self.can, self.uart, self.gpio):
+        for device in (self.can, self.uart, self.gpio, self.emac, self.ethernet):
             out.update(device.status())
         if self.gdb is not None:
             out["gdb_port"] = self.gdb.port
