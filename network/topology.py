@@ -7,6 +7,8 @@ an edit here. The format (every key but ``name`` and the lists is optional)::
     name = "mybot"
     description = "one line shown by axebot networks"
     goal_node = "host"          # where `axebot goal` sends (default: the one node taking inputs)
+    unread_sections = ["gw"]    # scenario tables no node here reads, accepted and ignored (the
+                                # tables of a node type another network has in its place)
 
     [[node]]                    # one per node, in the conductor's order
     name = "world"              # a role name: lower-case letters, then letters, digits, _
@@ -49,7 +51,8 @@ from network.participant import Participant
 from network.scenario import check_keys, read_toml
 
 NETWORK_FILE = run_files.NETWORK
-TOP_KEYS = ("name", "description", "goal_node", "node", "can", "ethernet", "wire", "source_dir", "include")
+TOP_KEYS = ("name", "description", "goal_node", "node", "can", "ethernet", "wire", "source_dir", "include",
+            "unread_sections")
 NODE_KEYS = ("name", "type", "shared", "settings")
 BUS_KEYS = ("name", "members", "dbc")
 WIRE_KEYS = ("node", "to", "pins")
@@ -157,7 +160,7 @@ class Topology:
         out = [bus.name for bus in (*self.can, *self.ethernet)]
         for spec in self.nodes:
             out += [s for s in spec.cls.scenario_sections if s not in out]
-        return tuple(out)
+        return tuple(out) + tuple(s for s in self.raw.get("unread_sections", []) if s not in out)
 
     def fleet_keys(self) -> tuple[str, ...]:
         return tuple(dict.fromkeys(k for n in self.nodes for k in n.cls.fleet_keys))
@@ -303,6 +306,9 @@ def parse(raw: Any, where: str = "network") -> Topology:
     goal = raw.get("goal_node")
     if goal is not None and goal not in robot_nodes:
         raise ConfigError(f"network {name}: goal_node = {goal!r}: not a per-robot node of this network")
+    unread = raw.get("unread_sections", [])
+    if not isinstance(unread, list) or not all(isinstance(s, str) and s for s in unread):
+        raise ConfigError(f"network {name}: unread_sections = {unread!r}: a list of scenario table names")
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ConfigError(f"network {name}: description: expected a string")

@@ -141,9 +141,10 @@ enum emac_link emac_init(const uint8_t mac[6], uint32_t priority, emac_receiver 
     MCFG = MCFG_CLOCK_SELECT(15) | MCFG_RESET_MII_MGMT;
     MCFG = MCFG_CLOCK_SELECT(15);                /* MDC = CCLK / 64 */
     enum emac_link link = phy_init();
-    SA0 = (uint32_t)mac[0] << 8 | mac[1];        /* SA0: 1st and 2nd octet ... */
-    SA1 = (uint32_t)mac[2] << 8 | mac[3];
-    SA2 = (uint32_t)mac[4] << 8 | mac[5];        /* ... SA2: 5th and 6th */
+    /* the station address as the LPC17xx drivers in use write it (NuttX, LPCOpen, mbed) */
+    SA0 = (uint32_t)mac[5] << 8 | mac[4];
+    SA1 = (uint32_t)mac[3] << 8 | mac[2];
+    SA2 = (uint32_t)mac[1] << 8 | mac[0];
     rings_init();
     RX_FILTER_CTRL = RFC_PERFECT_EN | RFC_BROADCAST_EN;
     EMAC_INT_CLEAR = 0xFFFFu;
