@@ -194,8 +194,17 @@ def build(topology: Topology, role: str, scenario: dict[str, Any], run_dir: Path
 
 
 def build_all(topology: Topology, scenario: dict[str, Any], run_dir: Path | None) -> list[Participant]:
-    """Every participant of the run, in the conductor's order."""
-    return [build(topology, role, scenario, run_dir) for role in topology.roles(fleet.robot_count(scenario))]
+    """Every participant of the run, in the conductor's order; if one cannot be built, those
+    built before it are closed (their buses and files) before the error goes on."""
+    built: list[Participant] = []
+    try:
+        for role in topology.roles(fleet.robot_count(scenario)):
+            built.append(build(topology, role, scenario, run_dir))
+    except BaseException:
+        for participant in built:
+            participant.close()
+        raise
+    return built
 
 
 def load_file(path: Path, find: Callable[[str], Path] | None = None) -> Topology:

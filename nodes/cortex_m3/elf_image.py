@@ -37,7 +37,8 @@ class ElfImage:
         from elftools.elf.elffile import ELFFile
         path = Path(path)
         if not path.is_file():
-            raise ConfigError(f"elf = {str(path)!r}: no such file (build the firmware first)")
+            raise ConfigError(f"elf = {str(path)!r}: no such file (build the firmware first; the "
+                              "project's own: make -C firmware, then run from the checkout's top folder)")
         try:
             with path.open("rb") as f:
                 elf = ELFFile(f)
