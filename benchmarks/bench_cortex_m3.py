@@ -1,7 +1,10 @@
 """The cortex-m3 node's speed: instructions per wall second of a core that never sleeps
-(firmware/tests/spin.S) in grants of several lengths, and the real-time factor of the C
+(firmware/tests/spin.S) in grants of several lengths, the real-time factor of the C
 battery monitor, alone and in a `point` run of the AxeBot (inline), side by side with the
-Python battery monitor of examples/battery_monitor in the same run.
+Python battery monitor of examples/battery_monitor in the same run, and the mbed gateway
+in C (firmware/gateway/) in a `point` run beside the Python mbed's run: the run's
+real-time factor, and the gateway node's own (virtual time over the wall time spent in its
+windows) with its MIPS.
 
 Run: .venv/bin/python benchmarks/bench_cortex_m3.py [--seconds 10] (it builds the firmware first)
 """
@@ -53,12 +56,34 @@ def alone(virtual_s: float) -> float:
     return virtual_s / (time.perf_counter() - wall)
 
 
-def in_point_run(network: Path, virtual_s: float) -> float:
+def in_point_run(network: str | Path, virtual_s: float, role: str) -> tuple[float, float, float | None]:
+    """(the run's real-time factor, ``role``'s alone, its MIPS if it is a cortex-m3 node):
+    its share is the wall time spent in its windows."""
     with tempfile.TemporaryDirectory() as tmp:
         run = InlineRun(scenarios.load("point"), Path(tmp) / "run", virtual_s, topology=resolve(network))
+        participant = run.participants[role]
+        advance, spent = participant.advance, [0.0]
+
+        def timed(*args):
+            start = time.perf_counter()
+            try:
+                return advance(*args)
+            finally:
+                spent[0] += time.perf_counter() - start
+        participant.advance = timed
         wall = time.perf_counter()
         run.run()
-        return virtual_s / (time.perf_counter() - wall)
+        wall = time.perf_counter() - wall
+        core = getattr(participant, "core", None)
+        return virtual_s / wall, virtual_s / spent[0], None if core is None else core.instructions / spent[0] / 1e6
+
+
+def point_table(title: str, rows: list[tuple[str, str | Path, str]], virtual_s: float) -> None:
+    print(f"\n| point run, inline, {virtual_s:g} virtual s, {title} | run's real-time factor "
+          f"| the node's real-time factor | the node's MIPS |\n|---|---|---|---|")
+    for label, net, role in rows:
+        run_rtf, node_rtf, node_mips = in_point_run(net, virtual_s, role)
+        print(f"| {label} | {run_rtf:.2f} | {node_rtf:.1f} | {'-' if node_mips is None else f'{node_mips:.2f}'} |")
 
 
 def main() -> None:
@@ -69,7 +94,7 @@ def main() -> None:
         print("bench_cortex_m3: skipped, arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi "
               "libnewlib-arm-none-eabi)")
         return
-    subprocess.run(["make", "-s", "-C", str(REPO / "firmware")], check=True)
+    subprocess.run(["make", "-s", "-C", str(REPO / "firmware"), f"PYTHON={sys.executable}"], check=True)
     print("| core that never sleeps, grant | MIPS | real-time factor at 100 MHz |\n|---|---|---|")
     for grant_us in (10, 100, 1000, 10_000):
         m, rtf = mips(grant_us * 1000, min(args.seconds, 0.5))
@@ -79,10 +104,12 @@ def main() -> None:
     os.chdir(REPO)
     c_net = REPO / "firmware" / "battery_monitor" / "network.toml"
     py_net = REPO / "examples" / "battery_monitor" / "battery_monitor" / "network.toml"
-    print(f"\n| point run, inline, {args.seconds:g} virtual s | real-time factor |\n|---|---|")
-    for label, net in (("AxeBot + C battery monitor (cortex-m3)", c_net),
-                       ("AxeBot + Python battery monitor (KernelBoard)", py_net)):
-        print(f"| {label} | {in_point_run(net, args.seconds):.1f} |")
+    point_table("node: battery", [
+        ("AxeBot + C battery monitor (cortex-m3)", c_net, "battery"),
+        ("AxeBot + Python battery monitor (KernelBoard)", py_net, "battery")], args.seconds)
+    point_table("node: mbed", [
+        ("AxeBot with the C gateway (cortex-m3, 96 MHz)", "axebot-c-gateway", "mbed"),
+        ("AxeBot with the Python mbed (axebot-mbed)", "axebot", "mbed")], args.seconds)
 
 
 if __name__ == "__main__":
