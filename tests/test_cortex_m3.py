@@ -24,14 +24,10 @@ FIRMWARE = REPO / "firmware"
 BATTERY_NETWORK = FIRMWARE / "battery_monitor" / "network.toml"
 BATTERY_DBC = REPO / "examples" / "battery_monitor" / "battery_monitor" / "battery.dbc"
 
-try:
-    import elftools  # noqa: F401
-    import unicorn  # noqa: F401
-except ImportError:
-    pytest.skip("unicorn or pyelftools not installed (pip install '.[cortex-m3]')", allow_module_level=True)
-if shutil.which("arm-none-eabi-gcc") is None:
-    pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
-                allow_module_level=True)
+from tests.cortex_m3_firmware import build, network_with_elf, require_toolchain  # noqa: E402
+
+require_toolchain()
+__all__ = ["build"]                 # the module's fixture, by name
 
 from axebot.inline import InlineRun  # noqa: E402
 from axebot.networks import resolve  # noqa: E402
@@ -47,21 +43,9 @@ from harness.live_run import LiveRun, axebot  # noqa: E402
 EPOCH_S = 1420070400          # can.log's stamps: the run's epoch plus virtual time
 
 
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("firmware")
-    made = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}"], capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    return out
-
-
 def network_for(build: Path, tmp_path: Path) -> Path:
     """The repository's battery network with the ELF of this test's build."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    net = tmp_path / "battery_c.toml"
-    net.write_text(f'include = "{BATTERY_NETWORK}"\nname = "battery-c-test"\n[[node]]\nname = "battery"\n'
-                   f'settings = {{elf = "{build / "battery_monitor.elf"}", clock_hz = 100_000_000}}\n')
-    return net
+    return network_with_elf(BATTERY_NETWORK, "battery", build / "battery_monitor.elf", tmp_path, "battery-c-test")
 
 
 def test_interrupt_instants_are_the_hand_computed_ones(build):

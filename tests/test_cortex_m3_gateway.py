@@ -12,27 +12,18 @@ import csv
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import can
 import msgpack
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-FIRMWARE = REPO / "firmware"
+from tests.cortex_m3_firmware import build, network_with_elf, require_toolchain
 
-try:
-    import elftools  # noqa: F401
-    import unicorn  # noqa: F401
-except ImportError:
-    pytest.skip("unicorn or pyelftools not installed (pip install '.[cortex-m3]')", allow_module_level=True)
-if shutil.which("arm-none-eabi-gcc") is None:
-    pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
-                allow_module_level=True)
+require_toolchain()
+__all__ = ["build"]                 # the module's fixture, by name
 
 from harness.live_run import LiveRun, axebot, wait_for  # noqa: E402
 from network.can.node_bus import to_wire  # noqa: E402
@@ -45,26 +36,15 @@ from nodes.mbed.gateway import MbedGateway  # noqa: E402
 from nodes.psoc import TRACE_FILE  # noqa: E402
 from nodes.rtos.trace import read_trace  # noqa: E402
 
-MS = 1_000_000
+from tests.conftest import MS  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
 CCLK_HZ = 96_000_000
-
-
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("firmware")
-    made = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", f"PYTHON={sys.executable}"],
-                          capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    return out
 
 
 def network_for(build: Path, tmp_path: Path) -> Path:
     """The shipped axebot-c-gateway network with the ELF of this test's build."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    net = tmp_path / "c_gateway.toml"
-    net.write_text(f'include = "axebot-c-gateway"\nname = "c-gateway-test"\n[[node]]\nname = "mbed"\n'
-                   f'settings = {{elf = "{build / "gateway.elf"}"}}\n')
-    return net
+    return network_with_elf("axebot-c-gateway", "mbed", build / "gateway.elf", tmp_path, "c-gateway-test")
 
 
 # ---------------------------------------------------------------- the node alone, beside the oracle
