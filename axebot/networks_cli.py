@@ -33,14 +33,15 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(found, sort_keys=True))
         return 0
     print("networks (axebot up --network NAME, or a description file):")
+    width = max([14, *(len(net["name"]) for net in found["networks"])])
     for net in found["networks"]:
-        print(f"  {net['name']:<14} {net['description']}")
+        print(f"  {net['name']:<{width}} {net['description']}")
         nodes = ", ".join(f"{n['name']} ({n['type']}{', shared' if n['shared'] else ''})" for n in net["nodes"])
-        print(f"  {'':<14} nodes: {nodes}")
+        print(f"  {'':<{width}} nodes: {nodes}")
         for kind in ("can", "ethernet"):
             for bus in net[kind]:
                 rate = f" {bus['bitrate'] // 1000} kbit/s" if "bitrate" in bus else ""
-                print(f"  {'':<14} {kind} {bus['name']}{rate}: {' - '.join(bus['members'])}")
+                print(f"  {'':<{width}} {kind} {bus['name']}{rate}: {' - '.join(bus['members'])}")
     print(f"node types (entry point group {node_types.ENTRY_POINT_GROUP}):")
     for t in found["node_types"]:
         print(f"  {t['name']:<22} {t['class']:<40} from {t['package']}")
