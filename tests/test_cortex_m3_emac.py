@@ -26,11 +26,15 @@ if shutil.which("arm-none-eabi-gcc") is None:
     pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
                 allow_module_level=True)
 
+from axebot.inline import InlineRun  # noqa: E402
 from network.errors import ConfigError  # noqa: E402
+from network.ethernet.link import FRAME_OVERHEAD_BYTES  # noqa: E402
+from network.topology import parse  # noqa: E402
 from network.window import ETH, Envelope  # noqa: E402
 from nodes.cortex_m3.core import ENTRY_CYCLES  # noqa: E402
 from nodes.cortex_m3.lpc17xx.emac import Station, udp_frame, udp_payload, with_fcs  # noqa: E402
 from nodes.cortex_m3.node import CortexM3Node  # noqa: E402
+from harness.live_run import axebot  # noqa: E402
 
 CLOCK_HZ = 100_000_000                 # 10 ns a cycle
 PIN_LINK, PIN_ENTRY, PIN_TXDONE = 1 << 18, 1 << 20, 1 << 21
@@ -187,3 +191,45 @@ def test_bad_ethernet_settings_are_one_line_errors(build, settings, word):
     with pytest.raises(ConfigError) as err:
         CortexM3Node({"node": {"elf": str(build / "emac_echo.elf"), "ethernet": settings}}, None)
     assert word in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_firmware_answers_a_python_node_across_the_link(build, tmp_path):
+    """The conductor and the Ethernet link between the echo firmware and a Python node; the
+    firmware finds its peer from the network description (the link's other member)."""
+    net = parse({"name": "echo-bench",
+                 "node": [{"name": "echoer", "type": "cortex-m3",
+                           "settings": {"elf": str(build / "emac_echo.elf"), "clock_hz": CLOCK_HZ}},
+                          {"name": "pinger", "type": "emac_peer:Pinger", "settings": {"last_ms": 9}}],
+                 "ethernet": [{"name": "ethernet", "members": ["pinger", "echoer"], "latency_us": 200}],
+                 "source_dir": str(Path(__file__).parent)})
+    run = InlineRun({"run": {"seed": 1}}, tmp_path / "run", 0.012, topology=net)
+    pinger, mbed = run.participants["pinger"], run.participants["echoer"]
+    run.run()
+    assert [data for _, data in pinger.answers] == [f"ping {k}".encode()[::-1] for k in range(2, 10)]
+    # each way: the link's latency and the frame's time on the wire at 100 Mbit/s
+    one_way = 200_000 + -(-(6 + FRAME_OVERHEAD_BYTES) * 8 * 1_000_000_000 // 100_000_000)
+    turns = {t - k * 1_000_000 - 2 * one_way for k, (t, _) in zip(range(2, 10), pinger.answers)}
+    assert len(turns) == 1 and 0 < turns.pop() < 50_000      # the same firmware time for each, tens of us
+    status = mbed.status()
+    assert status["emac_peer"] == "pinger" and status["emac_rx_frames"] == status["emac_tx_frames"] == 8
+
+
+@pytest.mark.slow
+def test_distributed_and_inline_runs_of_the_echo_are_byte_identical(build, tmp_path, monkeypatch):
+    """The echo firmware and the Python node in processes of their own, beside the AxeBot's."""
+    net = tmp_path / "echo.toml"
+    net.write_text(f'include = "axebot"\nname = "axebot-echo"\n'
+                   f'[[node]]\nname = "echoer"\ntype = "cortex-m3"\n'
+                   f'settings = {{elf = "{build / "emac_echo.elf"}", clock_hz = {CLOCK_HZ}}}\n'
+                   f'[[node]]\nname = "pinger"\ntype = "emac_peer:Pinger"\n'
+                   f'[[ethernet]]\nname = "bench"\nmembers = ["pinger", "echoer"]\n')
+    monkeypatch.setenv("PYTHONPATH", str(Path(__file__).parent))
+    common = ("--network", str(net), "--scenario", "point", "--speed", "max", "--duration", "0.3")
+    for mode in ("dist", "inline"):
+        out = axebot("up", *common, *(["--inline"] if mode == "inline" else []),
+                     "--run-dir", str(tmp_path / mode), timeout=300)
+        assert out.returncode == 0, out.stderr
+    answers = (tmp_path / "dist" / "pinger_answers.log").read_text()
+    assert answers == (tmp_path / "inline" / "pinger_answers.log").read_text()
+    lines = answers.splitlines()
+    assert len(lines) >= 290 and bytes.fromhex(lines[0].split()[1]) == b"ping 2"[::-1]
