@@ -210,7 +210,9 @@ class CortexM3Node(Participant):
             out["gdb_port"] = self.gdb.port
         line = self.uart.last_line()
         out["summary"] = (f"{self.image.path.name} at {self.clock_hz / 1e6:g} MHz, {out['state']}, "
-                          f"{self.can.frames_sent} frames sent" + (f", uart: {line}" if line else ""))
+                          f"{self.can.frames_sent} frames sent"
+                          + (f", {self.emac.counts['tx_frames']} datagrams sent" if self.emac.counts["tx_frames"] else "")
+                          + (f", uart: {line}" if line else ""))
         return out
 
     def close(self) -> None:

@@ -236,12 +236,9 @@ class LpcEmac(Device):
         self.words = dict(RESET_VALUES)
         self.mrdd = 0
         self.phy = dict(PHY_RESET)
-        self._reset_control()
-        self.int_enable = 0
-        self.int_status = 0
-        self.power_down = 0
-        self.tx_free_cycle = 0
         self._tx_pending: list[tuple[int, list[tuple[int, int]], bool]] = []   # (release cycle, chain, error)
+        self._reset_control()
+        self.power_down = 0
         self._ip_ident = 0
         self.counts = {key: 0 for key in ("tx_frames", "tx_unmapped", "tx_errors", "rx_frames", "rx_overruns",
                                           "rx_truncated", "rx_filtered", "rx_ignored", "rx_unmappable",
@@ -253,7 +250,15 @@ class LpcEmac(Device):
         self.rx_descriptor = self.rx_status = self.rx_number = self.rx_produce = self.rx_consume = 0
         self.tx_descriptor = self.tx_status = self.tx_number = self.tx_produce = self.tx_consume = 0
         self.rx_filter = 0
+        self.int_enable = self.int_status = 0
+        self._reset_tx()
+
+    def _reset_tx(self) -> None:
+        self.tx_consume = self.tx_produce = 0
         self._tx_busy_to = 0          # the index up to which descriptors are handed to the hardware
+        self.tx_free_cycle = 0
+        self._tx_pending.clear()
+        self.board.schedule("emac-tx", None, lambda: None)
 
     # ------------------------------------------------------------------ registers
     def read_word(self, offset: int) -> int:
@@ -308,13 +313,12 @@ class LpcEmac(Device):
         if value & CMD_REG_RESET:
             self._reset_control()
         if value & CMD_TX_RESET:
-            self.tx_consume = self.tx_produce = self._tx_busy_to = 0
-            self._tx_pending.clear()
-            self.board.schedule("emac-tx", None, lambda: None)
+            self._reset_tx()
         if value & CMD_RX_RESET:
             self.rx_produce = 0
         self.command = value & CMD_BITS
         self._transmit()
+        self._update_irq()
 
     def _status(self) -> int:
         rx = bool(self.command & CMD_RX_ENABLE and self.words.get(MAC1, 0) & MAC1_RECEIVE_ENABLE)
