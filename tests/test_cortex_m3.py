@@ -24,14 +24,9 @@ FIRMWARE = REPO / "firmware"
 BATTERY_NETWORK = FIRMWARE / "battery_monitor" / "network.toml"
 BATTERY_DBC = REPO / "examples" / "battery_monitor" / "battery_monitor" / "battery.dbc"
 
-try:
-    import elftools  # noqa: F401
-    import unicorn  # noqa: F401
-except ImportError:
-    pytest.skip("unicorn or pyelftools not installed (pip install '.[cortex-m3]')", allow_module_level=True)
-if shutil.which("arm-none-eabi-gcc") is None:
-    pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
-                allow_module_level=True)
+from tests.firmware_build import make_firmware, skip_without_toolchain
+
+skip_without_toolchain()
 
 from axebot.inline import InlineRun  # noqa: E402
 from axebot.networks import resolve  # noqa: E402
@@ -49,10 +44,7 @@ EPOCH_S = 1420070400          # can.log's stamps: the run's epoch plus virtual t
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("firmware")
-    made = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}"], capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    return out
+    return make_firmware(tmp_path_factory.mktemp("firmware"))
 
 
 def network_for(build: Path, tmp_path: Path) -> Path:

@@ -6,25 +6,15 @@ map; the frame layout on the descriptors (the FCS included) and the status count
 
 from __future__ import annotations
 
-import shutil
 import struct
-import subprocess
 import zlib
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-FIRMWARE = REPO / "firmware"
+from tests.firmware_build import make_firmware, skip_without_toolchain
 
-try:
-    import elftools  # noqa: F401
-    import unicorn  # noqa: F401
-except ImportError:
-    pytest.skip("unicorn or pyelftools not installed (pip install '.[cortex-m3]')", allow_module_level=True)
-if shutil.which("arm-none-eabi-gcc") is None:
-    pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
-                allow_module_level=True)
+skip_without_toolchain()
 
 from axebot.inline import InlineRun  # noqa: E402
 from network.errors import ConfigError  # noqa: E402
@@ -44,11 +34,7 @@ RX_BUF = 128
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("firmware")
-    made = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", f"{out}/emac_echo.elf"],
-                          capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    return out
+    return make_firmware(tmp_path_factory.mktemp("firmware"), "emac_echo.elf")
 
 
 def echo_node(build: Path, **ethernet) -> CortexM3Node:
@@ -199,9 +185,8 @@ def test_the_firmware_answers_a_python_node_across_the_link(build, tmp_path):
     net = parse({"name": "echo-bench",
                  "node": [{"name": "echoer", "type": "cortex-m3",
                            "settings": {"elf": str(build / "emac_echo.elf"), "clock_hz": CLOCK_HZ}},
-                          {"name": "pinger", "type": "emac_peer:Pinger", "settings": {"last_ms": 9}}],
-                 "ethernet": [{"name": "ethernet", "members": ["pinger", "echoer"], "latency_us": 200}],
-                 "source_dir": str(Path(__file__).parent)})
+                          {"name": "pinger", "type": "tests.emac_peer:Pinger", "settings": {"last_ms": 9}}],
+                 "ethernet": [{"name": "ethernet", "members": ["pinger", "echoer"], "latency_us": 200}]})
     run = InlineRun({"run": {"seed": 1}}, tmp_path / "run", 0.012, topology=net)
     pinger, mbed = run.participants["pinger"], run.participants["echoer"]
     run.run()
@@ -215,15 +200,14 @@ def test_the_firmware_answers_a_python_node_across_the_link(build, tmp_path):
 
 
 @pytest.mark.slow
-def test_distributed_and_inline_runs_of_the_echo_are_byte_identical(build, tmp_path, monkeypatch):
+def test_distributed_and_inline_runs_of_the_echo_are_byte_identical(build, tmp_path):
     """The echo firmware and the Python node in processes of their own, beside the AxeBot's."""
     net = tmp_path / "echo.toml"
     net.write_text(f'include = "axebot"\nname = "axebot-echo"\n'
                    f'[[node]]\nname = "echoer"\ntype = "cortex-m3"\n'
                    f'settings = {{elf = "{build / "emac_echo.elf"}", clock_hz = {CLOCK_HZ}}}\n'
-                   f'[[node]]\nname = "pinger"\ntype = "emac_peer:Pinger"\n'
+                   f'[[node]]\nname = "pinger"\ntype = "tests.emac_peer:Pinger"\n'
                    f'[[ethernet]]\nname = "bench"\nmembers = ["pinger", "echoer"]\n')
-    monkeypatch.setenv("PYTHONPATH", str(Path(__file__).parent))
     common = ("--network", str(net), "--scenario", "point", "--speed", "max", "--duration", "0.3")
     for mode in ("dist", "inline"):
         out = axebot("up", *common, *(["--inline"] if mode == "inline" else []),
