@@ -1,7 +1,8 @@
 """The LPC17xx Ethernet MAC (UM10360 chapter 10) at descriptor level, on the network's
 Ethernet link, with the DP83848C PHY behind its MII management interface.
 
-Registers (offsets from 0x50000000, UM10360 10.12-10.14): the MAC's MAC1, MAC2, IPGT,
+Registers (offsets from 0x50000000; UM10360 10.11 the MAC's, 10.12 the control
+registers, 10.13 the receive filter's, 10.14 the module control registers): the MAC's MAC1, MAC2, IPGT,
 IPGR, CLRT, MAXF, SUPP, TEST, the MII management MCFG/MCMD/MADR/MWTD/MRDD/MIND, the station
 address SA0-SA2; the control block's Command, Status, RxDescriptor, RxStatus,
 RxDescriptorNumber, RxProduceIndex, RxConsumeIndex, TxDescriptor, TxStatus,
@@ -11,13 +12,13 @@ is the OR of IntStatus & IntEnable, level-sensitive.
 
 What is modelled, and how it maps onto the medium:
 
-- **Descriptors** (UM10360 10.15): arrays of {Packet, Control} in memory with parallel status
+- **Descriptors** (UM10360 10.15, descriptor and status formats): arrays of {Packet, Control} in memory with parallel status
   arrays, {StatusInfo, StatusHashCRC} on receive and {StatusInfo} on transmit, of
   Rx/TxDescriptorNumber + 1 entries. The hardware advances only its own index
   (RxProduceIndex, TxConsumeIndex); the driver writes the other. The EMAC's DMA reaches the
   AHB SRAM only (0x2007C000, two 16 KB banks): a descriptor, status or buffer elsewhere is a
   DMA error (the frame dropped and counted).
-- **Transmit** (10.16.x, transmit process): a write to TxProduceIndex while Command.TxEnable
+- **Transmit** (10.16, the transmit process): a write to TxProduceIndex while Command.TxEnable
   is set hands the descriptors from TxConsumeIndex on to the hardware; each chain up to a
   descriptor with Control.Last is one frame, whose bytes are the concatenated fragments
   (Control.Size = bytes - 1). A frame that is an IPv4/UDP datagram to the link peer (the
@@ -33,7 +34,7 @@ What is modelled, and how it maps onto the medium:
   NoDescriptor error (StatusInfo NoDescriptor and Error, TxErrorInt), not sent; a frame the
   mapping does not fit is sent nowhere and counted (``emac_tx_unmapped``), its descriptors
   released as for a sent one, as a frame to an absent station would be.
-- **Receive** (10.16.x, receive process): a link message delivered to the node becomes an
+- **Receive** (10.16, the receive process and its error handling): a link message delivered to the node becomes an
   Ethernet II / IPv4 / UDP frame from the peer to the node's MAC and address (IPv4
   identification counting from 0, DF, TTL 64, UDP checksum 0), padded to 60 bytes, with its
   4-byte FCS, written at its delivery instant into the descriptors from RxProduceIndex on:
@@ -46,11 +47,11 @@ What is modelled, and how it maps onto the medium:
   (``emac_rx_overruns``) with RxOverrunInt; one that needs more descriptors than are free
   fills them, the last with NoDescriptor and LastFrag, and RxErrorInt. Receive needs
   Command.RxEnable and MAC1.RECEIVE_ENABLE; a frame before is counted as ignored.
-- **Receive filter** (10.17): AcceptPerfectEn takes unicast to the station address SA0-SA2,
+- **Receive filter** (10.13, RxFilterCtrl): AcceptPerfectEn takes unicast to the station address SA0-SA2,
   AcceptUnicastEn any unicast, AcceptBroadcastEn broadcast; Command.PassRxFilter passes
   everything; a rejected frame is counted (``emac_rx_filtered``). The hash filters and
   Wake-on-LAN are not modelled (a frame only they would accept is rejected).
-- **PHY** (MII management, 10.13.x and the DP83848C data sheet): a read or write over
+- **PHY** (MII management, 10.11, and the DP83848C data sheet): a read or write over
   MCMD/MADR/MWTD completes at once (MIND reads 0, never busy); the PHY at address 1 answers
   as a DP83848C (PHYIDR1 0x2000, PHYIDR2 0x5C90) with the link up at 100 Mbit/s full duplex
   and auto-negotiation complete; BMCR's reset bit clears itself. Other addresses read 0xFFFF
@@ -75,7 +76,7 @@ from nodes.cortex_m3.device import Device
 ENET_IRQ = 28
 AHB_SRAM = (0x2007C000, 0x20084000)
 
-# register offsets (UM10360 10.12-10.14)
+# register offsets (UM10360 10.11-10.14)
 MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST = range(0x000, 0x020, 4)
 MCFG, MCMD, MADR, MWTD, MRDD, MIND = range(0x020, 0x038, 4)
 SA0, SA1, SA2 = 0x040, 0x044, 0x048
