@@ -30,6 +30,7 @@ CLOCK_HZ = 100_000_000                 # 10 ns a cycle
 PIN_LINK, PIN_ENTRY, PIN_TXDONE = 1 << 18, 1 << 20, 1 << 21
 RX_N = 8                               # the firmware's receive descriptors (7 usable: full at consume - 1)
 RX_BUF = 128
+TX_N = 8
 
 
 @pytest.fixture(scope="module")
@@ -150,6 +151,21 @@ def test_frames_the_model_cannot_map_are_counted_not_fatal(build):
     assert status["emac_tx_unmapped"] == 1 and "port 5001" in status["emac_last_unmapped"]
     assert status["emac_rx_unmappable"] == 1 and status["emac_rx_frames"] == 2
     assert node.core.lockup is None
+
+
+def test_a_chain_without_last_and_a_buffer_out_of_dma_reach_are_transmit_errors(build):
+    node = echo_node(build)
+    out = run(node, 1_000_000, 3_000_000, [datagram(1_200_000, b"!no last"), datagram(1_500_000, b"#local sram"),
+                                           datagram(1_800_000, b"fine")])
+    assert [e.payload[2] for e in out] == [b"enif"]
+    status = node.status()
+    assert status["emac_tx_errors"] == 2 and status["emac_dma_errors"] == 1 and status["emac_tx_frames"] == 1
+    assert "outside the AHB SRAM" in status["emac_last_unmapped"]
+    assert var(node, "tx_errors") == 2                       # TxErrorInt each time
+    # the StatusInfo of the chain without Last: NoDescriptor and Error
+    tx_status = 0x2007C000 + 16 * RX_N + 8 * TX_N
+    assert struct.unpack("<I", node.core.uc.mem_read(tx_status, 4))[0] == 0xC0000000
+    assert struct.unpack("<I", node.core.uc.mem_read(tx_status + 4, 4))[0] == 0x80000000
 
 
 def test_a_frame_to_another_station_is_filtered(build):

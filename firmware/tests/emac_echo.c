@@ -5,7 +5,9 @@
    descriptor); each UDP datagram received, gathered over its fragments up to LastFrag, is
    sent back to its sender with its payload reversed, from the UDP length field (the
    buffer also holds the FCS); a payload starting with '?' is answered to UDP port 5001
-   instead, a datagram the link does not carry. GPIO P1.18 goes high when the link is up, P1.20 on every
+   instead, a datagram the link does not carry; one starting with '!' is answered from a
+   descriptor without Last (a chain the hardware cannot finish), one starting with '#' from a
+   buffer in the local SRAM (out of the EMAC's DMA reach). GPIO P1.18 goes high when the link is up, P1.20 on every
    entry to the ENET handler, P1.21 while a transmit completion (TxDoneInt) is handled.
    The counters are read by the test from the symbols. */
 #include "lpc17xx.h"
@@ -28,7 +30,7 @@
 #define PIN_TXDONE (1u << 21)
 
 static const uint8_t mac[6] = {0x02, 0x00, 0x00, 0x00, 0x00, 0x02};
-volatile uint32_t phy_id, phy_status, echoed, rx_overruns, rx_finished, rx_errors, tx_done, bad_frames;
+volatile uint32_t phy_id, phy_status, echoed, rx_overruns, rx_finished, rx_errors, tx_done, tx_errors, bad_frames;
 static uint8_t frame[FRAME_MAX];
 static uint32_t frame_len;
 
@@ -110,7 +112,7 @@ static int emac_init(void)
 
     RX_FILTER_CTRL = RFC_PERFECT_EN | RFC_BROADCAST_EN;
     EMAC_INT_CLEAR = 0xFFFFu;
-    EMAC_INT_ENABLE = INT_RX_DONE | INT_RX_OVERRUN | INT_RX_FINISHED | INT_RX_ERROR | INT_TX_DONE;
+    EMAC_INT_ENABLE = INT_RX_DONE | INT_RX_OVERRUN | INT_RX_FINISHED | INT_RX_ERROR | INT_TX_DONE | INT_TX_ERROR;
     EMAC_COMMAND |= CMD_RX_ENABLE | CMD_TX_ENABLE;
     MAC1 |= MAC1_RECEIVE_ENABLE;
     return 0;
@@ -166,8 +168,10 @@ static void echo(void)
     put16(udp + 6, 0);
     uint32_t n = udp_len - 8;
     for (uint32_t i = 0; i < n; i++) udp[8 + i] = frame[42 + n - 1 - i];
-    TX_DESC[index].control = TCTRL_INT | TCTRL_LAST | TCTRL_SIZE(42 + n);
+    TX_DESC[index].control = TCTRL_INT | (frame[42] == '!' ? 0u : TCTRL_LAST) | TCTRL_SIZE(42 + n);
+    if (frame[42] == '#') TX_DESC[index].packet = (uint32_t)frame;
     TX_PRODUCE_INDEX = next;
+    TX_DESC[index].packet = (uint32_t)out;
     echoed++;
 }
 
@@ -179,6 +183,7 @@ void ENET_IRQHandler(void)
     if (status & INT_RX_OVERRUN) rx_overruns++;
     if (status & INT_RX_FINISHED) rx_finished++;
     if (status & INT_RX_ERROR) rx_errors++;
+    if (status & INT_TX_ERROR) tx_errors++;
     if (status & INT_TX_DONE) {
         FIO1SET = PIN_TXDONE;
         tx_done++;

@@ -17,7 +17,7 @@ What is modelled, and how it maps onto the medium:
   Rx/TxDescriptorNumber + 1 entries. The hardware advances only its own index
   (RxProduceIndex, TxConsumeIndex); the driver writes the other. The EMAC's DMA reaches the
   AHB SRAM only (0x2007C000, two 16 KB banks): a descriptor, status or buffer elsewhere is a
-  DMA error (the frame dropped and counted).
+  DMA error (the frame dropped and counted; on transmit Error in its StatusInfo and TxErrorInt).
 - **Transmit** (10.16, the transmit process): a write to TxProduceIndex while Command.TxEnable
   is set hands the descriptors from TxConsumeIndex on to the hardware; each chain up to a
   descriptor with Control.Last is one frame, whose bytes are the concatenated fragments
@@ -86,6 +86,11 @@ TX_DESCRIPTOR, TX_STATUS, TX_NUMBER, TX_PRODUCE, TX_CONSUME = 0x11C, 0x120, 0x12
 RX_FILTER_CTRL = 0x200
 INT_STATUS, INT_ENABLE, INT_CLEAR, INT_SET, POWER_DOWN = 0xFE0, 0xFE4, 0xFE8, 0xFEC, 0xFF4
 PLAIN = (MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST, MCFG, MADR, MWTD, SA0, SA1, SA2)
+FIELDS = {MRDD: "mrdd", MIND: "mind", COMMAND: "command", RX_DESCRIPTOR: "rx_descriptor", RX_STATUS: "rx_status",
+          RX_NUMBER: "rx_number", RX_PRODUCE: "rx_produce", RX_CONSUME: "rx_consume",
+          TX_DESCRIPTOR: "tx_descriptor", TX_STATUS: "tx_status", TX_NUMBER: "tx_number",
+          TX_PRODUCE: "tx_produce", TX_CONSUME: "tx_consume", RX_FILTER_CTRL: "rx_filter",
+          INT_STATUS: "int_status", INT_ENABLE: "int_enable", POWER_DOWN: "power_down"}
 RESET_VALUES = {CLRT: 0x370F, MAXF: 0x0600}
 
 MAC1_RECEIVE_ENABLE = 1 << 0
@@ -236,8 +241,9 @@ class LpcEmac(Device):
         self._peer = peer
         self.words = dict(RESET_VALUES)
         self.mrdd = 0
+        self.mind = 0                  # MII operations complete at once: never busy
         self.phy = dict(PHY_RESET)
-        self._tx_pending: list[tuple[int, list[tuple[int, int]], bool]] = []   # (release cycle, chain, error)
+        self._tx_pending: list[tuple[int, list[tuple[int, int]], int]] = []   # (release cycle, chain, last StatusInfo)
         self._reset_control()
         self.power_down = 0
         self._ip_ident = 0
@@ -265,13 +271,12 @@ class LpcEmac(Device):
     def read_word(self, offset: int) -> int:
         if offset in PLAIN:
             return self.words.get(offset, 0)
-        return {MCMD: self.words.get(MCMD, 0), MRDD: self.mrdd, MIND: 0, COMMAND: self.command,
-                STATUS: self._status(), RX_DESCRIPTOR: self.rx_descriptor, RX_STATUS: self.rx_status,
-                RX_NUMBER: self.rx_number, RX_PRODUCE: self.rx_produce, RX_CONSUME: self.rx_consume,
-                TX_DESCRIPTOR: self.tx_descriptor, TX_STATUS: self.tx_status, TX_NUMBER: self.tx_number,
-                TX_PRODUCE: self.tx_produce, TX_CONSUME: self.tx_consume, RX_FILTER_CTRL: self.rx_filter,
-                INT_STATUS: self.int_status, INT_ENABLE: self.int_enable,
-                POWER_DOWN: self.power_down}.get(offset, 0)
+        field = FIELDS.get(offset)
+        if field is not None:
+            return getattr(self, field)
+        if offset == MCMD:
+            return self.words.get(MCMD, 0)
+        return self._status() if offset == STATUS else 0
 
     def write_word(self, offset: int, value: int) -> None:
         if offset in PLAIN:
@@ -286,8 +291,7 @@ class LpcEmac(Device):
         elif offset == COMMAND:
             self._command(value)
         elif offset in (RX_DESCRIPTOR, RX_STATUS, TX_DESCRIPTOR, TX_STATUS):
-            setattr(self, {RX_DESCRIPTOR: "rx_descriptor", RX_STATUS: "rx_status", TX_DESCRIPTOR: "tx_descriptor",
-                           TX_STATUS: "tx_status"}[offset], value & ~(7 if offset == RX_STATUS else 3) & 0xFFFFFFFF)
+            setattr(self, FIELDS[offset], value & ~(7 if offset == RX_STATUS else 3) & 0xFFFFFFFF)
         elif offset == RX_NUMBER:
             self.rx_number = value & 0xFFFF
         elif offset == TX_NUMBER:
@@ -358,30 +362,30 @@ class LpcEmac(Device):
         n = self.tx_number + 1
         index = self._tx_busy_to
         while index != self.tx_produce % n:
-            chain, fragments, last = [], [], False
+            chain, fragments, info = [], [], TINFO_NO_DESCRIPTOR | TINFO_ERROR     # until a Last is seen
             try:
                 while index != self.tx_produce % n:
                     packet = self.dma.word(self.tx_descriptor + 8 * index)
                     control = self.dma.word(self.tx_descriptor + 8 * index + 4)
-                    fragments.append(self.dma.read(packet, (control & CTRL_SIZE) + 1))
                     chain.append((index, control))
                     index = (index + 1) % n
+                    fragments.append(self.dma.read(packet, (control & CTRL_SIZE) + 1))
                     if control & CTRL_LAST:
-                        last = True
+                        info = 0
                         break
             except DmaError as err:
-                self.counts["dma_errors"] += 1
-                self.last_unmapped = f"transmit DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
-                chain.append((index, 0))
-                index = (index + 1) % n
-                last = True
-            if not last:
+                self._dma_error("transmit", err)
+                if not chain or chain[-1][0] != (index - 1) % n:
+                    chain.append((index, 0))
+                    index = (index + 1) % n
+                info = TINFO_ERROR
+            if info:
                 self.counts["tx_errors"] += 1
-                self._release(chain, 0, error=True)
+                self._release(chain, 0, info)
             else:
                 frame = b"".join(fragments)
                 self._frame_out(frame)
-                self._release(chain, self._wire_cycles(len(frame)))
+                self._release(chain, self._wire_cycles(len(frame)), 0)
         self._tx_busy_to = index
 
     def _frame_out(self, frame: bytes) -> None:
@@ -397,10 +401,16 @@ class LpcEmac(Device):
         ns = (8 + max(MIN_FRAME, size) + 4 + 12) * WIRE_NS_PER_BYTE
         return -(-ns * self.board.clock_hz // 1_000_000_000)
 
-    def _release(self, chain: list[tuple[int, int]], cycles: int, error: bool = False) -> None:
+    def _dma_error(self, path: str, err: DmaError) -> None:
+        self.counts["dma_errors"] += 1
+        self.last_unmapped = f"{path} DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
+
+    def _release(self, chain: list[tuple[int, int]], cycles: int, info: int) -> None:
+        """The chain's descriptors back to the driver ``cycles`` after the wire is free, the
+        last one's StatusInfo ``info``."""
         board = self.board
         self.tx_free_cycle = max(board.cycle, self.tx_free_cycle) + cycles
-        self._tx_pending.append((self.tx_free_cycle, chain, error))
+        self._tx_pending.append((self.tx_free_cycle, chain, info))
         board.schedule("emac-tx", self._tx_pending[0][0], self._tx_done)
 
     def _tx_done(self) -> None:
@@ -408,17 +418,16 @@ class LpcEmac(Device):
         pending = self._tx_pending
         n = self.tx_number + 1
         while pending and pending[0][0] <= now:
-            _, chain, error = pending.pop(0)
+            _, chain, info = pending.pop(0)
             for k, (index, control) in enumerate(chain):
-                info = TINFO_NO_DESCRIPTOR | TINFO_ERROR if error and k == len(chain) - 1 else 0
                 try:
-                    self.dma.write_word(self.tx_status + 4 * index, info)
-                except DmaError:
-                    self.counts["dma_errors"] += 1
+                    self.dma.write_word(self.tx_status + 4 * index, info if k == len(chain) - 1 else 0)
+                except DmaError as err:
+                    self._dma_error("transmit status", err)
                 self.tx_consume = (index + 1) % n
                 if control & CTRL_INT:
                     self.int_status |= TX_DONE
-            if error:
+            if info:
                 self.int_status |= TX_ERROR
             if self.tx_consume == self.tx_produce % n:
                 self.int_status |= TX_FINISHED
@@ -450,8 +459,7 @@ class LpcEmac(Device):
         try:
             self._write_frame(frame, free, n)
         except DmaError as err:
-            self.counts["dma_errors"] += 1
-            self.last_unmapped = f"receive DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
+            self._dma_error("receive", err)
         self._update_irq()
 
     def _write_frame(self, frame: bytes, free: int, n: int) -> None:
