@@ -82,6 +82,7 @@ def test_phy_comes_up_as_a_dp83848c_at_100_mbit_full_duplex(build):
     assert var(node, "phy_id") == 0x20005C90
     status = var(node, "phy_status")
     assert status & 1 and not status & 2 and status & 4      # link, 100 Mbit/s, full duplex
+    assert node.emac.phy[0x00] == 0x1000                     # its write reached the PHY: auto-negotiation on
     assert node.status()["state"] == "sleeping"
 
 

@@ -54,8 +54,8 @@ What is modelled, and how it maps onto the medium:
 - **PHY** (MII management, 10.11, and the DP83848C data sheet): a read or write over
   MCMD/MADR/MWTD completes at once (MIND reads 0, never busy); the PHY at address 1 answers
   as a DP83848C (PHYIDR1 0x2000, PHYIDR2 0x5C90) with the link up at 100 Mbit/s full duplex
-  and auto-negotiation complete; BMCR's reset bit clears itself. Other addresses read 0xFFFF
-  (no PHY drives MDIO).
+  and auto-negotiation complete; BMCR's reset and restart-auto-negotiation bits clear
+  themselves. Other addresses read 0xFFFF (no PHY drives MDIO).
 - Not modelled: the MAC's frame timing options (IPGT, IPGR, CLRT, collisions: the link is
   full duplex), flow control and pause frames, MAXF and Huge frames (a frame longer than the
   contract's 1514 bytes cannot be mapped anyway), receive errors (CRC, symbol, length,
@@ -85,7 +85,7 @@ RX_DESCRIPTOR, RX_STATUS, RX_NUMBER, RX_PRODUCE, RX_CONSUME = 0x108, 0x10C, 0x11
 TX_DESCRIPTOR, TX_STATUS, TX_NUMBER, TX_PRODUCE, TX_CONSUME = 0x11C, 0x120, 0x124, 0x128, 0x12C
 RX_FILTER_CTRL = 0x200
 INT_STATUS, INT_ENABLE, INT_CLEAR, INT_SET, POWER_DOWN = 0xFE0, 0xFE4, 0xFE8, 0xFEC, 0xFF4
-PLAIN = (MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST, MCFG, MADR, MWTD, SA0, SA1, SA2)
+PLAIN = (MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST, MCFG, MADR, SA0, SA1, SA2)
 FIELDS = {MRDD: "mrdd", MIND: "mind", COMMAND: "command", RX_DESCRIPTOR: "rx_descriptor", RX_STATUS: "rx_status",
           RX_NUMBER: "rx_number", RX_PRODUCE: "rx_produce", RX_CONSUME: "rx_consume",
           TX_DESCRIPTOR: "tx_descriptor", TX_STATUS: "tx_status", TX_NUMBER: "tx_number",
@@ -111,7 +111,7 @@ TINFO_NO_DESCRIPTOR, TINFO_ERROR = 1 << 30, 1 << 31
 PHY_ADDRESS = 1
 PHY_RESET = {0x00: 0x3100, 0x01: 0x786D, 0x02: 0x2000, 0x03: 0x5C90, 0x04: 0x01E1, 0x05: 0x45E1,
              0x06: 0x0001, 0x10: 0x0015}
-BMCR_RESET = 1 << 15
+BMCR_RESET, BMCR_RESTART_AUTONEG = 1 << 15, 1 << 9     # both clear themselves (auto-negotiation is done at once)
 
 ETHERTYPE_IPV4, UDP = 0x0800, 17
 MIN_FRAME = 60                              # without the FCS
@@ -274,8 +274,8 @@ class LpcEmac(Device):
         field = FIELDS.get(offset)
         if field is not None:
             return getattr(self, field)
-        if offset == MCMD:
-            return self.words.get(MCMD, 0)
+        if offset in (MCMD, MWTD):
+            return self.words.get(offset, 0)
         return self._status() if offset == STATUS else 0
 
     def write_word(self, offset: int, value: int) -> None:
@@ -349,7 +349,7 @@ class LpcEmac(Device):
         phy, register = self._phy_target()
         if phy != PHY_ADDRESS or register in (0x01, 0x02, 0x03, 0x05, 0x06, 0x10):   # read-only ones
             return
-        self.phy[register] = value
+        self.phy[register] = value & ~BMCR_RESTART_AUTONEG if register == 0x00 else value
         if register == 0x00 and value & BMCR_RESET:
             self.phy = dict(PHY_RESET)
 
