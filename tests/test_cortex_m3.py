@@ -24,9 +24,10 @@ FIRMWARE = REPO / "firmware"
 BATTERY_NETWORK = FIRMWARE / "battery_monitor" / "network.toml"
 BATTERY_DBC = REPO / "examples" / "battery_monitor" / "battery_monitor" / "battery.dbc"
 
-from tests.firmware_build import make_firmware, skip_without_toolchain
+from tests.cortex_m3_firmware import build, network_with_elf, require_toolchain  # noqa: E402
 
-skip_without_toolchain()
+require_toolchain()
+__all__ = ["build"]                 # the module's fixture, by name
 
 from axebot.inline import InlineRun  # noqa: E402
 from axebot.networks import resolve  # noqa: E402
@@ -42,18 +43,9 @@ from harness.live_run import LiveRun, axebot  # noqa: E402
 EPOCH_S = 1420070400          # can.log's stamps: the run's epoch plus virtual time
 
 
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    return make_firmware(tmp_path_factory.mktemp("firmware"))
-
-
 def network_for(build: Path, tmp_path: Path) -> Path:
     """The repository's battery network with the ELF of this test's build."""
-    tmp_path.mkdir(parents=True, exist_ok=True)
-    net = tmp_path / "battery_c.toml"
-    net.write_text(f'include = "{BATTERY_NETWORK}"\nname = "battery-c-test"\n[[node]]\nname = "battery"\n'
-                   f'settings = {{elf = "{build / "battery_monitor.elf"}", clock_hz = 100_000_000}}\n')
-    return net
+    return network_with_elf(BATTERY_NETWORK, "battery", build / "battery_monitor.elf", tmp_path, "battery-c-test")
 
 
 def test_interrupt_instants_are_the_hand_computed_ones(build):

@@ -12,9 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.firmware_build import make_firmware, skip_without_toolchain
+from tests.cortex_m3_firmware import build, require_toolchain  # noqa: E402
 
-skip_without_toolchain()
+require_toolchain()
+__all__ = ["build"]                 # the module's fixture, by name
 
 from axebot.inline import InlineRun  # noqa: E402
 from network.errors import ConfigError  # noqa: E402
@@ -31,11 +32,6 @@ PIN_LINK, PIN_ENTRY, PIN_TXDONE = 1 << 18, 1 << 20, 1 << 21
 RX_N = 8                               # the firmware's receive descriptors (7 usable: full at consume - 1)
 RX_BUF = 128
 TX_N = 8
-
-
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    return make_firmware(tmp_path_factory.mktemp("firmware"), "emac_echo.elf")
 
 
 def echo_node(build: Path, **ethernet) -> CortexM3Node:
