@@ -6,9 +6,10 @@
    sent back to its sender with its payload reversed, from the UDP length field (the
    buffer also holds the FCS); a payload starting with '?' is answered to UDP port 5001
    instead, a datagram the link does not carry; one starting with '!' is answered from a
-   descriptor without Last (a chain the hardware cannot finish), one starting with '#' from a
-   buffer in the local SRAM (out of the EMAC's DMA reach). GPIO P1.18 goes high when the link is up, P1.20 on every
-   entry to the ENET handler, P1.21 while a transmit completion (TxDoneInt) is handled.
+   descriptor without Last (a chain the hardware cannot finish), one starting with '#' from
+   a buffer in the local SRAM (out of the EMAC's DMA reach). GPIO P1.18 goes high when the
+   link is up, P1.20 on every entry to the ENET handler, P1.21 while a transmit completion
+   (TxDoneInt) is handled.
    The counters are read by the test from the symbols. */
 #include "lpc17xx.h"
 
