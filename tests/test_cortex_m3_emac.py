@@ -6,45 +6,32 @@ map; the frame layout on the descriptors (the FCS included) and the status count
 
 from __future__ import annotations
 
-import shutil
 import struct
-import subprocess
 import zlib
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-FIRMWARE = REPO / "firmware"
+from tests.cortex_m3_firmware import build, require_toolchain  # noqa: E402
 
-try:
-    import elftools  # noqa: F401
-    import unicorn  # noqa: F401
-except ImportError:
-    pytest.skip("unicorn or pyelftools not installed (pip install '.[cortex-m3]')", allow_module_level=True)
-if shutil.which("arm-none-eabi-gcc") is None:
-    pytest.skip("arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)",
-                allow_module_level=True)
+require_toolchain()
+__all__ = ["build"]                 # the module's fixture, by name
 
+from axebot.inline import InlineRun  # noqa: E402
 from network.errors import ConfigError  # noqa: E402
+from network.ethernet.link import FRAME_OVERHEAD_BYTES  # noqa: E402
+from network.topology import parse  # noqa: E402
 from network.window import ETH, Envelope  # noqa: E402
 from nodes.cortex_m3.core import ENTRY_CYCLES  # noqa: E402
 from nodes.cortex_m3.lpc17xx.emac import Station, udp_frame, udp_payload, with_fcs  # noqa: E402
 from nodes.cortex_m3.node import CortexM3Node  # noqa: E402
+from harness.live_run import axebot  # noqa: E402
 
 CLOCK_HZ = 100_000_000                 # 10 ns a cycle
 PIN_LINK, PIN_ENTRY, PIN_TXDONE = 1 << 18, 1 << 20, 1 << 21
 RX_N = 8                               # the firmware's receive descriptors (7 usable: full at consume - 1)
 RX_BUF = 128
-
-
-@pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("firmware")
-    made = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", f"{out}/emac_echo.elf"],
-                          capture_output=True, text=True, timeout=300)
-    assert made.returncode == 0, made.stderr
-    return out
+TX_N = 8
 
 
 def echo_node(build: Path, **ethernet) -> CortexM3Node:
@@ -91,6 +78,7 @@ def test_phy_comes_up_as_a_dp83848c_at_100_mbit_full_duplex(build):
     assert var(node, "phy_id") == 0x20005C90
     status = var(node, "phy_status")
     assert status & 1 and not status & 2 and status & 4      # link, 100 Mbit/s, full duplex
+    assert node.emac.phy[0x00] == 0x1000                     # its write reached the PHY: auto-negotiation on
     assert node.status()["state"] == "sleeping"
 
 
@@ -162,6 +150,21 @@ def test_frames_the_model_cannot_map_are_counted_not_fatal(build):
     assert node.core.lockup is None
 
 
+def test_a_chain_without_last_and_a_buffer_out_of_dma_reach_are_transmit_errors(build):
+    node = echo_node(build)
+    out = run(node, 1_000_000, 3_000_000, [datagram(1_200_000, b"!no last"), datagram(1_500_000, b"#local sram"),
+                                           datagram(1_800_000, b"fine")])
+    assert [e.payload[2] for e in out] == [b"enif"]
+    status = node.status()
+    assert status["emac_tx_errors"] == 2 and status["emac_dma_errors"] == 1 and status["emac_tx_frames"] == 1
+    assert "outside the AHB SRAM" in status["emac_last_unmapped"]
+    assert var(node, "tx_errors") == 2                       # TxErrorInt each time
+    # the StatusInfo of the chain without Last: NoDescriptor and Error
+    tx_status = 0x2007C000 + 16 * RX_N + 8 * TX_N
+    assert struct.unpack("<I", node.core.uc.mem_read(tx_status, 4))[0] == 0xC0000000
+    assert struct.unpack("<I", node.core.uc.mem_read(tx_status + 4, 4))[0] == 0x80000000
+
+
 def test_a_frame_to_another_station_is_filtered(build):
     """The firmware's perfect filter takes unicast to 02:00:00:00:00:02 only."""
     node = echo_node(build, mac="02:00:00:00:00:09")
@@ -187,3 +190,43 @@ def test_bad_ethernet_settings_are_one_line_errors(build, settings, word):
     with pytest.raises(ConfigError) as err:
         CortexM3Node({"node": {"elf": str(build / "emac_echo.elf"), "ethernet": settings}}, None)
     assert word in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_firmware_answers_a_python_node_across_the_link(build, tmp_path):
+    """The conductor and the Ethernet link between the echo firmware and a Python node; the
+    firmware finds its peer from the network description (the link's other member)."""
+    net = parse({"name": "echo-bench",
+                 "node": [{"name": "echoer", "type": "cortex-m3",
+                           "settings": {"elf": str(build / "emac_echo.elf"), "clock_hz": CLOCK_HZ}},
+                          {"name": "pinger", "type": "tests.emac_peer:Pinger", "settings": {"last_ms": 9}}],
+                 "ethernet": [{"name": "ethernet", "members": ["pinger", "echoer"], "latency_us": 200}]})
+    run = InlineRun({"run": {"seed": 1}}, tmp_path / "run", 0.012, topology=net)
+    pinger, mbed = run.participants["pinger"], run.participants["echoer"]
+    run.run()
+    assert [data for _, data in pinger.answers] == [f"ping {k}".encode()[::-1] for k in range(2, 10)]
+    # each way: the link's latency and the frame's time on the wire at 100 Mbit/s
+    one_way = 200_000 + -(-(6 + FRAME_OVERHEAD_BYTES) * 8 * 1_000_000_000 // 100_000_000)
+    turns = {t - k * 1_000_000 - 2 * one_way for k, (t, _) in zip(range(2, 10), pinger.answers)}
+    assert len(turns) == 1 and 0 < turns.pop() < 50_000      # the same firmware time for each, tens of us
+    status = mbed.status()
+    assert status["emac_peer"] == "pinger" and status["emac_rx_frames"] == status["emac_tx_frames"] == 8
+
+
+@pytest.mark.slow
+def test_distributed_and_inline_runs_of_the_echo_are_byte_identical(build, tmp_path):
+    """The echo firmware and the Python node in processes of their own, beside the AxeBot's."""
+    net = tmp_path / "echo.toml"
+    net.write_text(f'include = "axebot"\nname = "axebot-echo"\n'
+                   f'[[node]]\nname = "echoer"\ntype = "cortex-m3"\n'
+                   f'settings = {{elf = "{build / "emac_echo.elf"}", clock_hz = {CLOCK_HZ}}}\n'
+                   f'[[node]]\nname = "pinger"\ntype = "tests.emac_peer:Pinger"\n'
+                   f'[[ethernet]]\nname = "bench"\nmembers = ["pinger", "echoer"]\n')
+    common = ("--network", str(net), "--scenario", "point", "--speed", "max", "--duration", "0.3")
+    for mode in ("dist", "inline"):
+        out = axebot("up", *common, *(["--inline"] if mode == "inline" else []),
+                     "--run-dir", str(tmp_path / mode), timeout=300)
+        assert out.returncode == 0, out.stderr
+    answers = (tmp_path / "dist" / "pinger_answers.log").read_text()
+    assert answers == (tmp_path / "inline" / "pinger_answers.log").read_text()
+    lines = answers.splitlines()
+    assert len(lines) >= 290 and bytes.fromhex(lines[0].split()[1]) == b"ping 2"[::-1]

@@ -1,7 +1,8 @@
 """The LPC17xx Ethernet MAC (UM10360 chapter 10) at descriptor level, on the network's
 Ethernet link, with the DP83848C PHY behind its MII management interface.
 
-Registers (offsets from 0x50000000, UM10360 10.12-10.14): the MAC's MAC1, MAC2, IPGT,
+Registers (offsets from 0x50000000; UM10360 10.11 the MAC's, 10.12 the control
+registers, 10.13 the receive filter's, 10.14 the module control registers): the MAC's MAC1, MAC2, IPGT,
 IPGR, CLRT, MAXF, SUPP, TEST, the MII management MCFG/MCMD/MADR/MWTD/MRDD/MIND, the station
 address SA0-SA2; the control block's Command, Status, RxDescriptor, RxStatus,
 RxDescriptorNumber, RxProduceIndex, RxConsumeIndex, TxDescriptor, TxStatus,
@@ -11,13 +12,13 @@ is the OR of IntStatus & IntEnable, level-sensitive.
 
 What is modelled, and how it maps onto the medium:
 
-- **Descriptors** (UM10360 10.15): arrays of {Packet, Control} in memory with parallel status
+- **Descriptors** (UM10360 10.15, descriptor and status formats): arrays of {Packet, Control} in memory with parallel status
   arrays, {StatusInfo, StatusHashCRC} on receive and {StatusInfo} on transmit, of
   Rx/TxDescriptorNumber + 1 entries. The hardware advances only its own index
   (RxProduceIndex, TxConsumeIndex); the driver writes the other. The EMAC's DMA reaches the
   AHB SRAM only (0x2007C000, two 16 KB banks): a descriptor, status or buffer elsewhere is a
-  DMA error (the frame dropped and counted).
-- **Transmit** (10.16.x, transmit process): a write to TxProduceIndex while Command.TxEnable
+  DMA error (the frame dropped and counted; on transmit Error in its StatusInfo and TxErrorInt).
+- **Transmit** (10.16, the transmit process): a write to TxProduceIndex while Command.TxEnable
   is set hands the descriptors from TxConsumeIndex on to the hardware; each chain up to a
   descriptor with Control.Last is one frame, whose bytes are the concatenated fragments
   (Control.Size = bytes - 1). A frame that is an IPv4/UDP datagram to the link peer (the
@@ -33,7 +34,7 @@ What is modelled, and how it maps onto the medium:
   NoDescriptor error (StatusInfo NoDescriptor and Error, TxErrorInt), not sent; a frame the
   mapping does not fit is sent nowhere and counted (``emac_tx_unmapped``), its descriptors
   released as for a sent one, as a frame to an absent station would be.
-- **Receive** (10.16.x, receive process): a link message delivered to the node becomes an
+- **Receive** (10.16, the receive process and its error handling): a link message delivered to the node becomes an
   Ethernet II / IPv4 / UDP frame from the peer to the node's MAC and address (IPv4
   identification counting from 0, DF, TTL 64, UDP checksum 0), padded to 60 bytes, with its
   4-byte FCS, written at its delivery instant into the descriptors from RxProduceIndex on:
@@ -46,15 +47,15 @@ What is modelled, and how it maps onto the medium:
   (``emac_rx_overruns``) with RxOverrunInt; one that needs more descriptors than are free
   fills them, the last with NoDescriptor and LastFrag, and RxErrorInt. Receive needs
   Command.RxEnable and MAC1.RECEIVE_ENABLE; a frame before is counted as ignored.
-- **Receive filter** (10.17): AcceptPerfectEn takes unicast to the station address SA0-SA2,
+- **Receive filter** (10.13, RxFilterCtrl): AcceptPerfectEn takes unicast to the station address SA0-SA2,
   AcceptUnicastEn any unicast, AcceptBroadcastEn broadcast; Command.PassRxFilter passes
   everything; a rejected frame is counted (``emac_rx_filtered``). The hash filters and
   Wake-on-LAN are not modelled (a frame only they would accept is rejected).
-- **PHY** (MII management, 10.13.x and the DP83848C data sheet): a read or write over
+- **PHY** (MII management, 10.11, and the DP83848C data sheet): a read or write over
   MCMD/MADR/MWTD completes at once (MIND reads 0, never busy); the PHY at address 1 answers
   as a DP83848C (PHYIDR1 0x2000, PHYIDR2 0x5C90) with the link up at 100 Mbit/s full duplex
-  and auto-negotiation complete; BMCR's reset bit clears itself. Other addresses read 0xFFFF
-  (no PHY drives MDIO).
+  and auto-negotiation complete; BMCR's reset and restart-auto-negotiation bits clear
+  themselves. Other addresses read 0xFFFF (no PHY drives MDIO).
 - Not modelled: the MAC's frame timing options (IPGT, IPGR, CLRT, collisions: the link is
   full duplex), flow control and pause frames, MAXF and Huge frames (a frame longer than the
   contract's 1514 bytes cannot be mapped anyway), receive errors (CRC, symbol, length,
@@ -75,7 +76,7 @@ from nodes.cortex_m3.device import Device
 ENET_IRQ = 28
 AHB_SRAM = (0x2007C000, 0x20084000)
 
-# register offsets (UM10360 10.12-10.14)
+# register offsets (UM10360 10.11-10.14)
 MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST = range(0x000, 0x020, 4)
 MCFG, MCMD, MADR, MWTD, MRDD, MIND = range(0x020, 0x038, 4)
 SA0, SA1, SA2 = 0x040, 0x044, 0x048
@@ -84,7 +85,12 @@ RX_DESCRIPTOR, RX_STATUS, RX_NUMBER, RX_PRODUCE, RX_CONSUME = 0x108, 0x10C, 0x11
 TX_DESCRIPTOR, TX_STATUS, TX_NUMBER, TX_PRODUCE, TX_CONSUME = 0x11C, 0x120, 0x124, 0x128, 0x12C
 RX_FILTER_CTRL = 0x200
 INT_STATUS, INT_ENABLE, INT_CLEAR, INT_SET, POWER_DOWN = 0xFE0, 0xFE4, 0xFE8, 0xFEC, 0xFF4
-PLAIN = (MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST, MCFG, MADR, MWTD, SA0, SA1, SA2)
+PLAIN = (MAC1, MAC2, IPGT, IPGR, CLRT, MAXF, SUPP, TEST, MCFG, MADR, SA0, SA1, SA2)
+FIELDS = {MRDD: "mrdd", MIND: "mind", COMMAND: "command", RX_DESCRIPTOR: "rx_descriptor", RX_STATUS: "rx_status",
+          RX_NUMBER: "rx_number", RX_PRODUCE: "rx_produce", RX_CONSUME: "rx_consume",
+          TX_DESCRIPTOR: "tx_descriptor", TX_STATUS: "tx_status", TX_NUMBER: "tx_number",
+          TX_PRODUCE: "tx_produce", TX_CONSUME: "tx_consume", RX_FILTER_CTRL: "rx_filter",
+          INT_STATUS: "int_status", INT_ENABLE: "int_enable", POWER_DOWN: "power_down"}
 RESET_VALUES = {CLRT: 0x370F, MAXF: 0x0600}
 
 MAC1_RECEIVE_ENABLE = 1 << 0
@@ -105,7 +111,7 @@ TINFO_NO_DESCRIPTOR, TINFO_ERROR = 1 << 30, 1 << 31
 PHY_ADDRESS = 1
 PHY_RESET = {0x00: 0x3100, 0x01: 0x786D, 0x02: 0x2000, 0x03: 0x5C90, 0x04: 0x01E1, 0x05: 0x45E1,
              0x06: 0x0001, 0x10: 0x0015}
-BMCR_RESET = 1 << 15
+BMCR_RESET, BMCR_RESTART_AUTONEG = 1 << 15, 1 << 9     # both clear themselves (auto-negotiation is done at once)
 
 ETHERTYPE_IPV4, UDP = 0x0800, 17
 MIN_FRAME = 60                              # without the FCS
@@ -235,13 +241,11 @@ class LpcEmac(Device):
         self._peer = peer
         self.words = dict(RESET_VALUES)
         self.mrdd = 0
+        self.mind = 0                  # MII operations complete at once: never busy
         self.phy = dict(PHY_RESET)
+        self._tx_pending: list[tuple[int, list[tuple[int, int]], int]] = []   # (release cycle, chain, last StatusInfo)
         self._reset_control()
-        self.int_enable = 0
-        self.int_status = 0
         self.power_down = 0
-        self.tx_free_cycle = 0
-        self._tx_pending: list[tuple[int, list[tuple[int, int]], bool]] = []   # (release cycle, chain, error)
         self._ip_ident = 0
         self.counts = {key: 0 for key in ("tx_frames", "tx_unmapped", "tx_errors", "rx_frames", "rx_overruns",
                                           "rx_truncated", "rx_filtered", "rx_ignored", "rx_unmappable",
@@ -253,19 +257,26 @@ class LpcEmac(Device):
         self.rx_descriptor = self.rx_status = self.rx_number = self.rx_produce = self.rx_consume = 0
         self.tx_descriptor = self.tx_status = self.tx_number = self.tx_produce = self.tx_consume = 0
         self.rx_filter = 0
+        self.int_enable = self.int_status = 0
+        self._reset_tx()
+
+    def _reset_tx(self) -> None:
+        self.tx_consume = self.tx_produce = 0
         self._tx_busy_to = 0          # the index up to which descriptors are handed to the hardware
+        self.tx_free_cycle = 0
+        self._tx_pending.clear()
+        self.board.schedule("emac-tx", None, lambda: None)
 
     # ------------------------------------------------------------------ registers
     def read_word(self, offset: int) -> int:
         if offset in PLAIN:
             return self.words.get(offset, 0)
-        return {MCMD: self.words.get(MCMD, 0), MRDD: self.mrdd, MIND: 0, COMMAND: self.command,
-                STATUS: self._status(), RX_DESCRIPTOR: self.rx_descriptor, RX_STATUS: self.rx_status,
-                RX_NUMBER: self.rx_number, RX_PRODUCE: self.rx_produce, RX_CONSUME: self.rx_consume,
-                TX_DESCRIPTOR: self.tx_descriptor, TX_STATUS: self.tx_status, TX_NUMBER: self.tx_number,
-                TX_PRODUCE: self.tx_produce, TX_CONSUME: self.tx_consume, RX_FILTER_CTRL: self.rx_filter,
-                INT_STATUS: self.int_status, INT_ENABLE: self.int_enable,
-                POWER_DOWN: self.power_down}.get(offset, 0)
+        field = FIELDS.get(offset)
+        if field is not None:
+            return getattr(self, field)
+        if offset in (MCMD, MWTD):
+            return self.words.get(offset, 0)
+        return self._status() if offset == STATUS else 0
 
     def write_word(self, offset: int, value: int) -> None:
         if offset in PLAIN:
@@ -280,8 +291,7 @@ class LpcEmac(Device):
         elif offset == COMMAND:
             self._command(value)
         elif offset in (RX_DESCRIPTOR, RX_STATUS, TX_DESCRIPTOR, TX_STATUS):
-            setattr(self, {RX_DESCRIPTOR: "rx_descriptor", RX_STATUS: "rx_status", TX_DESCRIPTOR: "tx_descriptor",
-                           TX_STATUS: "tx_status"}[offset], value & ~(7 if offset == RX_STATUS else 3) & 0xFFFFFFFF)
+            setattr(self, FIELDS[offset], value & ~(7 if offset == RX_STATUS else 3) & 0xFFFFFFFF)
         elif offset == RX_NUMBER:
             self.rx_number = value & 0xFFFF
         elif offset == TX_NUMBER:
@@ -308,13 +318,12 @@ class LpcEmac(Device):
         if value & CMD_REG_RESET:
             self._reset_control()
         if value & CMD_TX_RESET:
-            self.tx_consume = self.tx_produce = self._tx_busy_to = 0
-            self._tx_pending.clear()
-            self.board.schedule("emac-tx", None, lambda: None)
+            self._reset_tx()
         if value & CMD_RX_RESET:
             self.rx_produce = 0
         self.command = value & CMD_BITS
         self._transmit()
+        self._update_irq()
 
     def _status(self) -> int:
         rx = bool(self.command & CMD_RX_ENABLE and self.words.get(MAC1, 0) & MAC1_RECEIVE_ENABLE)
@@ -340,7 +349,7 @@ class LpcEmac(Device):
         phy, register = self._phy_target()
         if phy != PHY_ADDRESS or register in (0x01, 0x02, 0x03, 0x05, 0x06, 0x10):   # read-only ones
             return
-        self.phy[register] = value
+        self.phy[register] = value & ~BMCR_RESTART_AUTONEG if register == 0x00 else value
         if register == 0x00 and value & BMCR_RESET:
             self.phy = dict(PHY_RESET)
 
@@ -353,30 +362,30 @@ class LpcEmac(Device):
         n = self.tx_number + 1
         index = self._tx_busy_to
         while index != self.tx_produce % n:
-            chain, fragments, last = [], [], False
+            chain, fragments, info = [], [], TINFO_NO_DESCRIPTOR | TINFO_ERROR     # until a Last is seen
             try:
                 while index != self.tx_produce % n:
                     packet = self.dma.word(self.tx_descriptor + 8 * index)
                     control = self.dma.word(self.tx_descriptor + 8 * index + 4)
-                    fragments.append(self.dma.read(packet, (control & CTRL_SIZE) + 1))
                     chain.append((index, control))
                     index = (index + 1) % n
+                    fragments.append(self.dma.read(packet, (control & CTRL_SIZE) + 1))
                     if control & CTRL_LAST:
-                        last = True
+                        info = 0
                         break
             except DmaError as err:
-                self.counts["dma_errors"] += 1
-                self.last_unmapped = f"transmit DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
-                chain.append((index, 0))
-                index = (index + 1) % n
-                last = True
-            if not last:
+                self._dma_error("transmit", err)
+                if not chain or chain[-1][0] != (index - 1) % n:
+                    chain.append((index, 0))
+                    index = (index + 1) % n
+                info = TINFO_ERROR
+            if info:
                 self.counts["tx_errors"] += 1
-                self._release(chain, 0, error=True)
+                self._release(chain, 0, info)
             else:
                 frame = b"".join(fragments)
                 self._frame_out(frame)
-                self._release(chain, self._wire_cycles(len(frame)))
+                self._release(chain, self._wire_cycles(len(frame)), 0)
         self._tx_busy_to = index
 
     def _frame_out(self, frame: bytes) -> None:
@@ -392,10 +401,16 @@ class LpcEmac(Device):
         ns = (8 + max(MIN_FRAME, size) + 4 + 12) * WIRE_NS_PER_BYTE
         return -(-ns * self.board.clock_hz // 1_000_000_000)
 
-    def _release(self, chain: list[tuple[int, int]], cycles: int, error: bool = False) -> None:
+    def _dma_error(self, path: str, err: DmaError) -> None:
+        self.counts["dma_errors"] += 1
+        self.last_unmapped = f"{path} DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
+
+    def _release(self, chain: list[tuple[int, int]], cycles: int, info: int) -> None:
+        """The chain's descriptors back to the driver ``cycles`` after the wire is free, the
+        last one's StatusInfo ``info``."""
         board = self.board
         self.tx_free_cycle = max(board.cycle, self.tx_free_cycle) + cycles
-        self._tx_pending.append((self.tx_free_cycle, chain, error))
+        self._tx_pending.append((self.tx_free_cycle, chain, info))
         board.schedule("emac-tx", self._tx_pending[0][0], self._tx_done)
 
     def _tx_done(self) -> None:
@@ -403,17 +418,16 @@ class LpcEmac(Device):
         pending = self._tx_pending
         n = self.tx_number + 1
         while pending and pending[0][0] <= now:
-            _, chain, error = pending.pop(0)
+            _, chain, info = pending.pop(0)
             for k, (index, control) in enumerate(chain):
-                info = TINFO_NO_DESCRIPTOR | TINFO_ERROR if error and k == len(chain) - 1 else 0
                 try:
-                    self.dma.write_word(self.tx_status + 4 * index, info)
-                except DmaError:
-                    self.counts["dma_errors"] += 1
+                    self.dma.write_word(self.tx_status + 4 * index, info if k == len(chain) - 1 else 0)
+                except DmaError as err:
+                    self._dma_error("transmit status", err)
                 self.tx_consume = (index + 1) % n
                 if control & CTRL_INT:
                     self.int_status |= TX_DONE
-            if error:
+            if info:
                 self.int_status |= TX_ERROR
             if self.tx_consume == self.tx_produce % n:
                 self.int_status |= TX_FINISHED
@@ -445,8 +459,7 @@ class LpcEmac(Device):
         try:
             self._write_frame(frame, free, n)
         except DmaError as err:
-            self.counts["dma_errors"] += 1
-            self.last_unmapped = f"receive DMA at 0x{err.args[0]:08x}, outside the AHB SRAM"
+            self._dma_error("receive", err)
         self._update_irq()
 
     def _write_frame(self, frame: bytes, free: int, n: int) -> None:
