@@ -39,6 +39,7 @@ def description(**changes):
     ({"colour": "red"}, "network.colour: unknown key"),
     ({"wire": [{"node": "board", "to": "gateway", "pins": ["bridge"]}]}, "'gateway': not a shared node"),
     ({"goal_node": "world"}, "goal_node = 'world': not a per-robot node"),
+    ({"unread_sections": "mbed"}, "unread_sections = 'mbed': a list of scenario table names"),
 ])
 def test_an_error_in_a_description_is_one_line_naming_it(changes, message):
     with pytest.raises(ConfigError, match=re.escape(message)) as err:
@@ -65,6 +66,13 @@ def test_the_axebot_is_one_description_and_its_roles_come_from_it():
     assert net.passive == "plant" and net.readers() == ("psoc",) and net.input_nodes() == ("netpc",)
     assert net.split("mbed2") == ("mbed", 2) and net.split("plant") == ("plant", 0)
     assert [b.name for b in net.can] == ["can"] and net.can[0].settings == {"bitrate": 1_000_000}
+
+
+def test_a_scenario_table_no_node_reads_is_refused_unless_the_description_names_it():
+    no_mbed = {"node": description()["node"][:2], "can": [{"name": "can", "members": ["board"]}]}
+    tables = parse(description(**no_mbed)).scenario_sections()
+    assert "mbed" not in tables and {"can", "plant", "psoc"} <= set(tables)
+    assert parse(description(**no_mbed, unread_sections=["mbed"])).scenario_sections() == (*tables, "mbed")
 
 
 def test_an_include_adds_a_board_to_a_bus_and_settings_to_a_node(tmp_path):
