@@ -69,7 +69,7 @@ def test_the_axebot_is_one_description_and_its_roles_come_from_it():
 
 
 def test_a_scenario_table_no_node_reads_is_refused_unless_the_description_names_it():
-    no_mbed = {"node": description()["node"][:2], "can": [{"name": "can", "members": ["board"]}]}
+    no_mbed = {"node": [*description()["node"][:2], {"name": "gateway", "type": "axebot-netpc"}]}
     tables = parse(description(**no_mbed)).scenario_sections()
     assert "mbed" not in tables and {"can", "plant", "psoc"} <= set(tables)
     assert parse(description(**no_mbed, unread_sections=["mbed"])).scenario_sections() == (*tables, "mbed")
