@@ -245,3 +245,31 @@ def test_gdb_holds_the_core_and_virtual_time_with_it(build):
     held = [(b[0] - a[0], a[1], b[1]) for a, b in zip(windows, windows[1:]) if b[0] - a[0] > 1.4]
     assert any(b - a <= 1_000_000 and 101_000_000 <= a < 101_600_000 for _, a, b in held), held
     assert node.can.frames_sent == 2                 # it ran on to the end after the detach
+
+
+def test_a_network_without_a_world_runs_and_sums_up(build, tmp_path):
+    """The C battery monitor and the C gateway alone on a bus: no plant, no ground truth,
+    and `axebot up` still ends with its summary and recording, not an internal error."""
+    (tmp_path / "net.toml").write_text(f'''name = "boards"
+description = "two C boards alone on a bus"
+[[node]]
+name = "battery"
+type = "cortex-m3"
+settings = {{elf = "{build / 'battery_monitor.elf'}", clock_hz = 100_000_000}}
+[[node]]
+name = "gateway"
+type = "cortex-m3"
+settings = {{elf = "{build / 'gateway.elf'}"}}
+[[can]]
+name = "can"
+members = ["battery", "gateway"]
+dbc = ["{BATTERY_DBC}"]
+''')
+    (tmp_path / "sc.toml").write_text("[run]\nduration_s = 1.5\n[can]\nbitrate = 1_000_000\n")
+    out = axebot("up", "--network", str(tmp_path / "net.toml"), "--scenario", str(tmp_path / "sc.toml"),
+                 "--inline", "--speed", "max", "--run-dir", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr
+    assert "internal error" not in out.stderr and "run finished at t=1.500 s" in out.stdout
+    assert not (tmp_path / "run" / "ground_truth.csv").exists() and (tmp_path / "run" / "run.mcap").exists()
+    ids = [line.split()[2].split("#")[0] for line in (tmp_path / "run" / "can.log").read_text().splitlines()]
+    assert "340" in ids and "010" in ids        # the battery's report and the gateway's heartbeat (0x010)
