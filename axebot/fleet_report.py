@@ -39,7 +39,8 @@ WALL_MARGIN_M = 0.1
 
 
 def summarise_fleet(run_dir: Path, scenario: dict[str, Any], plot: bool,
-                    on_plot: Callable[[str], None] | None, plots_later: bool = False) -> dict[str, Any]:
+                    on_plot: Callable[[str], None] | None, plots_later: bool = False,
+                    recording: Callable[[], None] | None = None) -> dict[str, Any]:
     """``report.summarise`` of a fleet's run (see the module doc)."""
     n = robot_count(scenario)
     runs = [robot_run(run_dir, scenario, k) for k in range(1, n + 1)]
@@ -70,6 +71,8 @@ def summarise_fleet(run_dir: Path, scenario: dict[str, Any], plot: bool,
         if on_plot is not None:
             on_plot(f"axebot: plotting the run into {run_dir} ...")
         summary["plots"] = [str(plot_fleet(run_dir, scenario, runs, radius))]
+    if recording is not None:
+        recording()
     if (run_dir / run_files.RECORDING).exists():
         summary["recording"] = str(run_dir / run_files.RECORDING)
     summary = rounded(summary)

@@ -56,6 +56,7 @@ WORLD, BASE, ODOM = "world", "base_link", "odometry"
 CPU_WINDOW_NS = 100_000_000
 CIRCLE_POINTS = 181
 CPU_OWNER_KINDS = frozenset({"task_state", "isr_enter", "isr_exit"})     # the records that change who has the CPU
+TRACE_MESSAGE_KINDS = CPU_OWNER_KINDS | {"pin", "mark"}                 # the records the recording reads
 READ_BLOCK = 1 << 16                   # a file is read this much at a time: memory stays flat however long the run
 CAN_ERR_FLAG = 0x20000000              # candump's error-frame bit in the identifier
 UART_STAMP = re.compile(r"^\$AXB,(-?\d+),")
@@ -350,7 +351,7 @@ class _Robot:
         self.uart_line = 0
         self.now_ns = -1                   # its ground truth's latest instant: commands up to it are shown
         self.told: set[tuple] = set()
-        self.task_states: dict[tuple[str, str], bytes] = {}
+        self.task_states: dict[tuple[str, str], Message] = {}     # each state's first message, its topic and bytes
 
     def file(self, name: str) -> str:
         """``name`` as the run directory has it (``robot2/uart.log``)."""
@@ -387,6 +388,7 @@ class RunStream:
         self.epoch_ns = run_epoch_ns(self.scenario)
         self.codec = run_codec(self.run_dir)
         self._schemas: dict[str, tuple] = {}
+        self._pwm_pins: dict[str, int | None] = {}
         self.channels: dict[str, Channel] = {}
         self.robots = [_Robot(self.run_dir, self.scenario, k)
                        for k in range(1, fleet.robot_count(self.scenario) + 1)]
@@ -569,6 +571,12 @@ class RunStream:
         return emit(t, "/scene/rays", fm.SceneUpdate(entities=[entity]).encode())
 
     def _trace_events(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
+        """The trace's messages: the CPU windows it closes, task states, pins and marks.
+
+        The messages :meth:`_CpuLoad.event` and :meth:`_trace_event` make, record by
+        record; the CPU's owner is followed here in local names (a trace has a record every
+        few microseconds) and handed back to ``r.cpu`` before a window closes and when
+        the file's new records are done, so a later poll goes on from the same state."""
         path = r.dir / TRACE_FILE
         last = None
         cpu, states = r.cpu, r.task_states
@@ -579,29 +587,58 @@ class RunStream:
         if src is not None:
             with src:
                 src.seek(r.trace_offset)
-                while chunk := src.read(READ_BLOCK):
-                    r.trace_offset += len(chunk)
-                    r.trace.feed(chunk)
-                    for record in r.trace:
-                        if r.trace_header is None:
-                            if not isinstance(record, dict) or record.get("format") != TRACE_FORMAT:
-                                raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
-                            r.trace_header = record
-                            continue
-                        t_ns, kind, name = record[0], record[1], record[2]
-                        arg = record[3] if len(record) > 3 else None
-                        last = t_ns
-                        windows = cpu.event(t_ns, kind, name, arg)
-                        if windows:
-                            yield from self._cpu_windows(r, emit, windows)
-                        if kind == "task_state":
-                            key = (name, str(arg))
-                            data = states.get(key)
-                            if data is None:    # a handful of tasks in a handful of states: their bytes made once
-                                data = states[key] = _json({"task": name, "state": key[1]})
-                            yield emit(t_ns, f"/psoc/task/{name}", data, TASK_STATE_SCHEMA)
-                        elif kind == "pin" or kind == "mark":
-                            yield from self._trace_event(r, emit, t_ns, kind, name, arg)
+                window_end, since, busy, busy_ns = cpu.window_end, cpu.since, cpu.busy, cpu.busy_ns
+                running, isrs = cpu.running, cpu.isrs
+                try:
+                    while chunk := src.read(READ_BLOCK):
+                        r.trace_offset += len(chunk)
+                        r.trace.feed(chunk)
+                        for record in r.trace:
+                            if r.trace_header is None:
+                                if not isinstance(record, dict) or record.get("format") != TRACE_FORMAT:
+                                    raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
+                                r.trace_header = record
+                                continue
+                            t_ns, kind = record[0], record[1]
+                            last = t_ns
+                            if t_ns >= window_end:
+                                cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
+                                yield from self._cpu_windows(r, emit, cpu.advance(t_ns))
+                                window_end, since, busy_ns = cpu.window_end, cpu.since, cpu.busy_ns
+                            elif kind not in TRACE_MESSAGE_KINDS:
+                                continue
+                            elif kind in CPU_OWNER_KINDS and t_ns > since:
+                                if busy:
+                                    busy_ns += t_ns - since
+                                since = t_ns
+                            if kind == "task_state":
+                                name, arg = record[2], record[3] if len(record) > 3 else None
+                                if arg == "running":
+                                    running = name
+                                elif running == name:
+                                    running = None
+                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
+                                key = (name, str(arg))
+                                message = states.get(key)
+                                if message is None:    # a handful of tasks in a handful of states: made once
+                                    message = states[key] = emit(t_ns, f"/psoc/task/{name}", _json(
+                                        {"task": name, "state": key[1]}), TASK_STATE_SCHEMA)
+                                    yield message
+                                else:
+                                    yield Message(t_ns + self.epoch_ns, message.topic, message.data)
+                            elif kind == "isr_enter":
+                                isrs.append(record[2])
+                                busy = True
+                            elif kind == "isr_exit":
+                                name = record[2]
+                                if name in isrs:
+                                    del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
+                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
+                            elif kind == "pin" or kind == "mark":
+                                yield from self._trace_event(r, emit, t_ns, kind, record[2],
+                                                             record[3] if len(record) > 3 else None)
+                finally:
+                    cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
         if final:
             end = self._run_end_ns()
             if end is not None and (last is None or end >= last):
@@ -620,8 +657,8 @@ class RunStream:
 
     def _trace_event(self, r: _Robot, emit, t_ns: int, kind: str, name: str, arg: Any) -> Iterator[Message]:
         """A pin's or a mark's message (a task's state is :meth:`_trace_events`' own)."""
-        if kind == "pin" and self.pwm_period and PWM_PIN.fullmatch(name):
-            index = int(PWM_PIN.fullmatch(name).group(1)) - 1
+        if kind == "pin" and self.pwm_period and self._pwm_index(name) is not None:
+            index = self._pwm_index(name)
             r.duties[index] = arg / self.pwm_period
             yield emit(t_ns, "/psoc/pwm", _json({"duty1": r.duties[0], "duty2": r.duties[1],
                                                 "duty3": r.duties[2], "changed": index + 1}))
@@ -636,6 +673,15 @@ class RunStream:
             yield emit(t_ns, "/psoc/events", fm.Log(timestamp=self._stamp(t_ns), level=level, name=f"{r.psoc}.firmware",
                                                     message=f"{name}: {arg}", file=r.file(TRACE_FILE),
                                                     line=0).encode())
+
+    def _pwm_index(self, pin: str) -> int | None:
+        """Which H-bridge's duty ``pin`` is (0, 1, 2), None for another pin; a handful of
+        pins, each matched once."""
+        index = self._pwm_pins.get(pin, -1)
+        if index == -1:
+            match = PWM_PIN.fullmatch(pin)
+            index = self._pwm_pins[pin] = None if match is None else int(match.group(1)) - 1
+        return index
 
     def _uart_lines(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
         for line in r.uart.lines(final):

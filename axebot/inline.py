@@ -70,16 +70,18 @@ class InlineRun:
         self.core = HubCore(self.topology, scenario, run_dir, self.transport, end_ns, speed, warn)
         self.media, self.conductor = self.core.media, self.core.conductor
 
-    def run(self, should_stop: Callable[[], bool] = lambda: False) -> dict[str, Any]:
+    def run(self, should_stop: Callable[[], bool] = lambda: False, recording: bool = True) -> dict[str, Any]:
         """Run to the end (or until ``should_stop()``), close every file, write
-        ``hub_stats.json`` as the hub would and ``run.mcap``, and return those statistics."""
+        ``hub_stats.json`` as the hub would and ``run.mcap`` (``recording=False``: the caller
+        writes it, as ``axebot up`` does beside the summary), and return those statistics."""
         try:
             reason = self.conductor.run(should_stop)
         finally:
             self.close()
         stats = self.write_stats(reason)
-        from axebot.mcap_record import write_mcap
-        write_mcap(self.run_dir)
+        if recording:
+            from axebot.mcap_record import write_mcap
+            write_mcap(self.run_dir)
         return stats
 
     def write_stats(self, reason: str) -> dict[str, Any]:

@@ -169,13 +169,13 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = InlineRun(scenario, run_dir, duration, speed, warn=lambda msg: print(f"axebot: {msg}", file=sys.stderr),
-                          topology=topology).run(should_stop=stop.is_set)
+                          topology=topology).run(should_stop=stop.is_set, recording=False)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     runs.update_run(run_dir, state="finished" if stats["ended_by"] == "duration" else "stopped")
     from axebot.plot_cli import summary_then_plots
-    summary_then_plots(run_dir, say, json_summary)
+    summary_then_plots(run_dir, say, json_summary, recording=True)
     say(f"  real-time factor {stats['real_time_factor']:g} ({stats['rounds_per_virtual_s']:g} rounds per virtual s)")
     return 0
 

@@ -61,11 +61,18 @@ def draw_later(run_dir: Path) -> subprocess.Popen:
     return proc
 
 
-def summary_then_plots(run_dir: Path, say: Any, json_summary: bool) -> dict[str, Any]:
+def summary_then_plots(run_dir: Path, say: Any, json_summary: bool, recording: bool = False) -> dict[str, Any]:
     """What ``axebot up`` does once a run has ended: the summary printed at once, its
-    figures drawn afterwards in the background."""
+    figures drawn afterwards in the background; ``recording`` also writes ``run.mcap``,
+    beside the summary (``axebot/recording_job.py``), whole before this returns."""
+    from axebot.recording_job import RecordingJob
     from axebot.report import summarise
-    summary = summarise(run_dir, plots_later=True)
+    job = RecordingJob(run_dir) if recording else None
+    try:
+        summary = summarise(run_dir, plots_later=True, recording=job.wait if job else None)
+    finally:
+        if job is not None:
+            job.wait()
     print(json.dumps(summary, sort_keys=True), flush=True) if json_summary else say(summary["text"])
     if summary.get("plots"):
         draw_later(run_dir)

@@ -279,16 +279,17 @@ def end_s(run_dir: Path, truth_end_s: float) -> float:
 
 
 def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] | None = None,
-              plots_later: bool = False) -> dict[str, Any]:
+              plots_later: bool = False, recording: Callable[[], None] | None = None) -> dict[str, Any]:
     """The run's summary from its files; ``plot`` also draws its figures into ``run_dir``,
     first telling ``on_plot`` (matplotlib takes seconds, which a user should not take
     for a hang); ``plots_later`` names the figures without drawing them, for
-    ``axebot/plot_cli.py`` to draw once the user has the summary. A fleet's summary has
-    a part per robot (``axebot/fleet_report.py``)."""
+    ``axebot/plot_cli.py`` to draw once the user has the summary; ``recording()``, when
+    given, returns once ``run.mcap`` being written meanwhile is whole. A fleet's summary
+    has a part per robot (``axebot/fleet_report.py``)."""
     scenario = json.loads((run_dir / run_files.SCENARIO).read_text())
     if robot_count(scenario) > 1:
         from axebot.fleet_report import summarise_fleet
-        return summarise_fleet(run_dir, scenario, plot and not plots_later, on_plot, plots_later)
+        return summarise_fleet(run_dir, scenario, plot and not plots_later, on_plot, plots_later, recording)
     run = robot_run(run_dir, scenario)
     summary: dict[str, Any] = {"run_dir": str(run_dir), "scenario": scenario.get("name"),
                                "ended_by": ended_by(run_dir), "t_virtual_s": end_s(run_dir, run.end_s),
@@ -300,6 +301,8 @@ def summarise(run_dir: Path, plot: bool = True, on_plot: Callable[[str], None] |
         if on_plot is not None:
             on_plot(f"axebot: plotting the run into {run_dir} ...")
         summary["plots"] = [str(p) for p in plot_run(run_dir, scenario, *run.plotted(), run.told, run.reference)]
+    if recording is not None:
+        recording()
     if (run_dir / run_files.RECORDING).exists():
         summary["recording"] = str(run_dir / run_files.RECORDING)
     summary = rounded(summary)

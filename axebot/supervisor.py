@@ -303,10 +303,8 @@ class Processes:
         return 0
 
     def _summary(self, say: Any, json_summary: bool) -> None:
-        from axebot.mcap_record import write_mcap
         from axebot.plot_cli import summary_then_plots
-        write_mcap(self.run_dir)
-        summary_then_plots(self.run_dir, say, json_summary)
+        summary_then_plots(self.run_dir, say, json_summary, recording=True)
 
     def _fail(self, role: str, why: str, say: Any) -> int:
         failure = self.run_dir / run_files.FAILURE
