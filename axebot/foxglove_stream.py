@@ -95,8 +95,11 @@ def _numbers(names: Iterable[str], what: str = "") -> dict[str, Any]:
     return {name: {"type": "number", **({"description": what} if what else {})} for name in names}
 
 
+_COMPACT_JSON = json.JSONEncoder(sort_keys=True, separators=(",", ":"))    # json.dumps's, made once
+
+
 def _json(value: dict[str, Any]) -> bytes:
-    return json.dumps(value, sort_keys=True, separators=(",", ":")).encode()
+    return _COMPACT_JSON.encode(value).encode()
 
 
 
@@ -389,6 +392,7 @@ class RunStream:
         self.codec = run_codec(self.run_dir)
         self._schemas: dict[str, tuple] = {}
         self._pwm_pins: dict[str, int | None] = {}
+        self._ray_primitives: dict[tuple[int, int], tuple[Any, Any, Any]] = {}
         self.channels: dict[str, Channel] = {}
         self.robots = [_Robot(self.run_dir, self.scenario, k)
                        for k in range(1, fleet.robot_count(self.scenario) + 1)]
@@ -416,8 +420,9 @@ class RunStream:
         for r in self.robots:
             # the commands up to the ground truth's end, as the poll has them once it read it all
             r.now_ns = r.truth.last_t_ns()
-        return heapq.merge(*(_in_order(source) for source in self._sources(final=True, eager_commands=True)),
-                           key=_TIME)
+        # a source that goes back in time makes the merge go back at its next message: one
+        # check on what the merge gives is a check of every source
+        return _in_order(heapq.merge(*self._sources(final=True, eager_commands=True), key=_TIME))
 
     def _sources(self, final: bool, eager_commands: bool = False) -> list[Iterable[Message]]:
         sources: list[Iterable[Message]] = []
@@ -546,29 +551,38 @@ class RunStream:
 
     def _rays(self, r: _Robot, emit, t: int, readings: list[int]) -> Message:
         """The eight GP2D02 as rays from the rim, as long as the distance each byte stands for."""
-        lines, texts = [], []
-        for angle, byte in zip(self.mount_angles, readings):
-            length_cm = distance_cm(byte, self.gp2d02)
-            c, s = math.cos(angle), math.sin(angle)
-            start = fm.Point3(x=self.rim_radius_m * c, y=self.rim_radius_m * s, z=0.05)
-            shown_cm = self.gp2d02.far_distance_cm if length_cm is None else length_cm
-            reach = self.rim_radius_m + shown_cm / 100.0
-            end = fm.Point3(x=reach * c, y=reach * s, z=0.05)
-            colour = (_colour(0.5, 0.5, 0.5, 0.35) if length_cm is None else
-                      _colour(1.0, 0.6, 0.0) if length_cm > self.gp2d02.max_range_cm else _colour(0.1, 0.9, 0.3))
-            lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, pose=_pose(0.0, 0.0, 0.0),
-                                          thickness=0.015, scale_invariant=False, points=[start, end], color=colour))
-            label = "255 invalid" if byte >= 255 else f"{byte}: none" if length_cm is None else \
-                f"{byte}: {length_cm:.0f} cm"
-            texts.append(fm.TextPrimitive(pose=_pose(reach * c, reach * s, 0.0, 0.08), billboard=True, font_size=12.0,
-                                          scale_invariant=True, color=colour, text=label))
+        lines, texts, metadata = [], [], []
+        for k, byte in enumerate(readings):
+            primitives = self._ray_primitives.get((k, byte))
+            if primitives is None:    # eight sensors, 256 readings: each ray drawn once
+                primitives = self._ray_primitives[(k, byte)] = self._ray(k, byte)
+            lines.append(primitives[0])
+            texts.append(primitives[1])
+            metadata.append(primitives[2])
         # one topic for every robot's rays, told apart by entity id: a 3D panel showing
         # /scene/rays shows the whole fleet's
         entity = fm.SceneEntity(timestamp=self._stamp(t), frame_id=r.base, id=r.rays_entity, frame_locked=True,
-                                lines=lines, texts=texts,
-                                metadata=[fm.KeyValuePair(key=f"range{k + 1}", value=str(b))
-                                          for k, b in enumerate(readings)])
+                                lines=lines, texts=texts, metadata=metadata)
         return emit(t, "/scene/rays", fm.SceneUpdate(entities=[entity]).encode())
+
+    def _ray(self, k: int, byte: int) -> tuple[Any, Any, Any]:
+        """Sensor k's ray for reading ``byte``: its line, its label, its metadata entry."""
+        angle = self.mount_angles[k]
+        length_cm = distance_cm(byte, self.gp2d02)
+        c, s = math.cos(angle), math.sin(angle)
+        start = fm.Point3(x=self.rim_radius_m * c, y=self.rim_radius_m * s, z=0.05)
+        shown_cm = self.gp2d02.far_distance_cm if length_cm is None else length_cm
+        reach = self.rim_radius_m + shown_cm / 100.0
+        end = fm.Point3(x=reach * c, y=reach * s, z=0.05)
+        colour = (_colour(0.5, 0.5, 0.5, 0.35) if length_cm is None else
+                  _colour(1.0, 0.6, 0.0) if length_cm > self.gp2d02.max_range_cm else _colour(0.1, 0.9, 0.3))
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, pose=_pose(0.0, 0.0, 0.0),
+                                thickness=0.015, scale_invariant=False, points=[start, end], color=colour)
+        label = "255 invalid" if byte >= 255 else f"{byte}: none" if length_cm is None else \
+            f"{byte}: {length_cm:.0f} cm"
+        text = fm.TextPrimitive(pose=_pose(reach * c, reach * s, 0.0, 0.08), billboard=True, font_size=12.0,
+                                scale_invariant=True, color=colour, text=label)
+        return line, text, fm.KeyValuePair(key=f"range{k + 1}", value=str(byte))
 
     def _trace_events(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
         """The trace's messages: the CPU windows it closes, task states, pins and marks.

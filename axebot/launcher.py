@@ -7,6 +7,7 @@ its scenario and written its run directory. The nodes are the network descriptio
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import signal
@@ -174,6 +175,10 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     runs.update_run(run_dir, state="finished" if stats["ended_by"] == "duration" else "stopped")
+    # the network's objects live until the process ends: frozen, the collector walks them no
+    # more (not in the collections of the summary, not in the exit's), and the recording's
+    # forked child shares their pages instead of copying the ones a collection would touch
+    gc.freeze()
     from axebot.plot_cli import summary_then_plots
     summary_then_plots(run_dir, say, json_summary, recording=True)
     say(f"  real-time factor {stats['real_time_factor']:g} ({stats['rounds_per_virtual_s']:g} rounds per virtual s)")

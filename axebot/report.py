@@ -128,8 +128,7 @@ def tracking_errors(truth: Iterable[dict[str, float]], traj: dict[str, Any], t0_
 def paper_claims(events: Iterable) -> dict[str, Any]:
     """The §5–§6 claims, measured on the kernel trace (:class:`PaperClaims`)."""
     claims = PaperClaims()
-    for ev in events:
-        claims.feed(ev)
+    claims.feed_all(events)
     return claims.to_json()
 
 
@@ -151,19 +150,26 @@ class PaperClaims:
         self.vin_low = self.distance_blocked = False
 
     def feed(self, ev) -> None:
-        if ev.kind not in READ_KINDS:
-            return
-        if ev.kind == "release" and ev.name == "kinematic":
-            self.most, self.per_kinematic = max(self.most, self.per_kinematic), 0
-        elif ev.kind == "job_end" and ev.name == "motor":
-            self.per_kinematic += 1
-        elif ev.kind == "pin" and ev.name == "psoc.gp2d02_vin":
-            self.vin_low = ev.arg == 0
-        elif ev.kind == "task_state" and ev.name == "distance":
-            self.distance_blocked = ev.arg == "blocked"
-        elif ev.kind == "job_end" and ev.name in ("compass", "accelerometer"):
-            self.total += 1
-            self.inside += self.distance_blocked and self.vin_low
+        self.feed_all((ev,))
+
+    def feed_all(self, events: Iterable) -> None:
+        """Each record (a TraceEvent or the file's ``[t_ns, kind, name, arg]`` list) in turn."""
+        for ev in events:
+            kind = ev[1]
+            if kind not in READ_KINDS:
+                continue
+            name = ev[2]
+            if kind == "release" and name == "kinematic":
+                self.most, self.per_kinematic = max(self.most, self.per_kinematic), 0
+            elif kind == "job_end" and name == "motor":
+                self.per_kinematic += 1
+            elif kind == "pin" and name == "psoc.gp2d02_vin":
+                self.vin_low = (ev[3] if len(ev) > 3 else None) == 0
+            elif kind == "task_state" and name == "distance":
+                self.distance_blocked = (ev[3] if len(ev) > 3 else None) == "blocked"
+            elif kind == "job_end" and name in ("compass", "accelerometer"):
+                self.total += 1
+                self.inside += self.distance_blocked and self.vin_low
 
     def to_json(self) -> dict[str, Any]:
         return {"max_motor_iterations_per_kinematic": max(self.most, self.per_kinematic),
@@ -179,17 +185,17 @@ def task_report(run_dir: Path, scenario: dict[str, Any]) -> tuple[dict[str, Any]
     from nodes.psoc.trace_header import firmware_taskset
     from axebot.schedule import schedule_report
     from nodes.rtos.taskset import analyse_taskset
-    from nodes.rtos.trace import iter_trace
+    from nodes.rtos.trace import iter_trace_blocks
     from nodes.rtos.trace_summary import TraceSummary
 
-    # one pass over the trace, one record at a time: a run of any length in flat memory
-    header, events = iter_trace(path)
+    # one pass over the trace, a block of records at a time: a run of any length in flat memory
+    header, blocks = iter_trace_blocks(path)
     metrics, claims, t0 = TraceSummary(header), PaperClaims(), None
-    for ev in events:
-        metrics.feed(ev)
-        claims.feed(ev)
-        if t0 is None and ev.kind == "mark" and ev.name == "trajectory_start":
-            t0 = ev.t_ns
+    for block in blocks:
+        metrics.feed_all(block)
+        claims.feed_all(block)
+        if t0 is None:
+            t0 = next((rec[0] for rec in block if rec[1] == "mark" and rec[2] == "trajectory_start"), None)
     report = schedule_report(metrics, analyse_taskset(firmware_taskset(load_psoc_config(scenario))))
     report["claims"] = claims.to_json()
     return report, t0

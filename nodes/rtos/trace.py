@@ -143,20 +143,56 @@ def scan_trace(path: str | Path) -> tuple[dict[str, Any], list[TraceEvent], str 
 def iter_trace(path: str | Path) -> tuple[dict[str, Any], Iterator[TraceEvent]]:
     """The header and the records one at a time, the file read a block at a time (what
     :func:`read_trace` gives, without holding the records: a trace of any length)."""
-    src = open(path, "rb")
-    try:
-        size = src.seek(0, 2)
-        src.seek(0)
-        unpacker = msgpack.Unpacker(src, raw=False, strict_map_key=False)
-        header = _header(unpacker, size)
-    except BaseException:
-        src.close()
-        raise
+    src, unpacker, header = _open(path)
 
     def records() -> Iterator[TraceEvent]:
         with src:
             yield from _records(unpacker)
     return header, records()
+
+
+def _open(path: str | Path) -> tuple[Any, msgpack.Unpacker, dict[str, Any]]:
+    """The open file, its unpacker past the header, and the header."""
+    src = open(path, "rb")
+    try:
+        size = src.seek(0, 2)
+        src.seek(0)
+        unpacker = msgpack.Unpacker(src, raw=False, strict_map_key=False)
+        return src, unpacker, _header(unpacker, size)
+    except BaseException:
+        src.close()
+        raise
+
+
+def iter_trace_blocks(path: str | Path, records: int = 4096) -> tuple[dict[str, Any], Iterator[list]]:
+    """The header and the records in lists of up to ``records``, each record the file's
+    own ``[t_ns, kind, name(, arg)]`` list, checked as :func:`iter_trace` checks it (a
+    record that is not plain becomes its TraceEvent): for a fold that reads every record
+    of a long trace, without a TraceEvent and a generator step for each."""
+    src, unpacker, header = _open(path)
+    return header, _blocks(src, unpacker, records)
+
+
+def _blocks(src, unpacker: msgpack.Unpacker, size: int) -> Iterator[list]:
+    previous, block = 0, []
+    with src:
+        try:
+            for index, rec in enumerate(unpacker):
+                # the check of _records, in line
+                if type(rec) is list and 3 <= len(rec) <= 4 and type(rec[0]) is int and rec[0] >= previous \
+                        and type(rec[1]) is str and type(rec[2]) is str:
+                    previous = rec[0]
+                else:
+                    rec = _checked_event(index, rec, previous)
+                    previous = rec.t_ns
+                block.append(rec)
+                if len(block) == size:
+                    yield block
+                    block = []
+        except (msgpack.UnpackException, TypeError) as err:     # TypeError: an unhashable map key
+            raise ValueError(f"not msgpack ({type(err).__name__})") from None
+    if block:
+        yield block
 
 
 def _header(unpacker: msgpack.Unpacker, size: int) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from nodes.rtos.trace import TraceEvent
 
 NAMING_KINDS = frozenset({"task_create", "task_state", "release", "job_end"})   # as analysis.task_names
 COUNTED = NAMING_KINDS | {"isr_enter", "isr_exit", "release_lost", "stack"}    # every kind analyse() reads
+OWNER_KINDS = frozenset({"task_state", "isr_enter", "isr_exit"})               # who has the CPU changes
 
 
 class _Job:
@@ -107,7 +108,7 @@ class TraceSummary:
         if kind in NAMING_KINDS and name not in self._named:
             self._named.add(name)
             self.names.append(name)
-        if kind in ("task_state", "isr_enter", "isr_exit"):
+        if kind in OWNER_KINDS:
             self._close(t_ns if self.end_ns is None else min(t_ns, self.end_ns))
             if kind == "task_state":
                 if arg == "running":
@@ -141,9 +142,67 @@ class TraceSummary:
             task.state = arg
             task.start_head(t_ns)
 
-    def feed_all(self, events: Iterable[TraceEvent]) -> "TraceSummary":
-        for ev in events:
-            self.feed(ev)
+    def feed_all(self, events: Iterable[TraceEvent | list]) -> "TraceSummary":
+        """:meth:`feed` of each record in turn (a TraceEvent or the trace file's own
+        ``[t_ns, kind, name(, arg)]`` list): the same state, in one loop with the CPU's
+        owner in local names (a trace has a record every few microseconds)."""
+        named, names, tasks, isr_ns, end_ns = self._named, self.names, self.tasks, self.isr_ns, self.end_ns
+        since, running, isrs, idle_ns = self._since, self._running, self._isrs, self.idle_ns
+        last_ns = self.last_ns
+        try:
+            for ev in events:
+                last_ns, kind = ev[0], ev[1]
+                if kind not in COUNTED:
+                    continue
+                name = ev[2]
+                arg = ev[3] if len(ev) > 3 else None
+                if kind in NAMING_KINDS and name not in named:
+                    named.add(name)
+                    names.append(name)
+                if kind == "task_create":
+                    continue
+                if kind in OWNER_KINDS:
+                    now = last_ns if end_ns is None or last_ns < end_ns else end_ns
+                    if now > since:           # the owner since the last change had the CPU until now
+                        if isrs:
+                            isr_ns[isrs[-1]] = isr_ns.get(isrs[-1], 0) + now - since
+                        elif running is None or is_idle_task(running):
+                            idle_ns += now - since
+                        else:
+                            (tasks.get(running) or self._task(running)).cpu_ns += now - since
+                        since = now
+                    if kind == "isr_enter":
+                        isrs.append(name)
+                        isr_ns.setdefault(name, 0)
+                        continue
+                    if kind == "isr_exit":
+                        if name in isrs:
+                            del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
+                        continue
+                    if arg == "running":
+                        running = name
+                    elif running == name:
+                        running = None
+                task = tasks.get(name) or self._task(name)
+                if kind == "task_state":
+                    if task.state == "running" and arg == "ready" and task.open and task.open[0].start_ns is not None:
+                        task.preemptions += 1
+                    task.state = arg
+                    task.start_head(last_ns)
+                elif kind == "release":
+                    task.releases += 1
+                    task.open.append(_Job(last_ns))
+                    task.start_head(last_ns)
+                elif kind == "job_end":
+                    if task.open:
+                        task.close_job(last_ns, self._deadline(name))
+                    task.start_head(last_ns)
+                elif kind == "release_lost":
+                    task.lost += 1
+                elif kind == "stack":
+                    task.stack_used = max(task.stack_used, arg)
+        finally:
+            self._since, self._running, self.idle_ns, self.last_ns = since, running, idle_ns, last_ns
         return self
 
     def to_json(self) -> dict[str, Any]:
