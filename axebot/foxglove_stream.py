@@ -23,7 +23,6 @@ the world frame shows the whole fleet.
 
 from __future__ import annotations
 
-import heapq
 import json
 import math
 import re
@@ -416,13 +415,12 @@ class RunStream:
         each file read once a block at a time: memory stays flat however long the run.
 
         Each source is in time order, so merging them (ties in the sources' order) is the
-        poll's stable sort; a source that goes back in time raises :class:`OutOfOrder`."""
+        poll's stable sort (:func:`merge_in_windows`); a source that goes back in time
+        raises :class:`OutOfOrder`."""
         for r in self.robots:
             # the commands up to the ground truth's end, as the poll has them once it read it all
             r.now_ns = r.truth.last_t_ns()
-        # a source that goes back in time makes the merge go back at its next message: one
-        # check on what the merge gives is a check of every source
-        return _in_order(heapq.merge(*self._sources(final=True, eager_commands=True), key=_TIME))
+        return merge_in_windows(self._sources(final=True, eager_commands=True))
 
     def _sources(self, final: bool, eager_commands: bool = False) -> list[Iterable[Message]]:
         sources: list[Iterable[Message]] = []
@@ -593,7 +591,8 @@ class RunStream:
         the file's new records are done, so a later poll goes on from the same state."""
         path = r.dir / TRACE_FILE
         last = None
-        cpu, states = r.cpu, r.task_states
+        # new_message(Message, fields) is Message(*fields) without the named tuple's Python-level __new__
+        cpu, states, epoch_ns, new_message = r.cpu, r.task_states, self.epoch_ns, tuple.__new__
         try:
             src = open(path, "rb")
         except FileNotFoundError:
@@ -639,13 +638,15 @@ class RunStream:
                                         {"task": name, "state": key[1]}), TASK_STATE_SCHEMA)
                                     yield message
                                 else:
-                                    yield Message(t_ns + self.epoch_ns, message.topic, message.data)
+                                    yield new_message(Message, (t_ns + epoch_ns, message.topic, message.data))
                             elif kind == "isr_enter":
                                 isrs.append(record[2])
                                 busy = True
                             elif kind == "isr_exit":
                                 name = record[2]
-                                if name in isrs:
+                                if isrs and isrs[-1] == name:       # the innermost, as nearly always
+                                    isrs.pop()
+                                elif name in isrs:
                                     del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
                                 busy = bool(isrs) or (running is not None and not is_idle_task(running))
                             elif kind == "pin" or kind == "mark":
@@ -716,12 +717,35 @@ class OutOfOrder(ValueError):
 
 
 _TIME = attrgetter("t_ns")
+MERGE_WINDOW_NS = 1_000_000_000       # what a merge holds at once: a virtual second of messages
 
 
-def _in_order(messages: Iterable[Message]) -> Iterator[Message]:
-    last = -1 << 63
-    for msg in messages:
-        if msg.t_ns < last:
-            raise OutOfOrder(f"{msg.topic} at {msg.t_ns} ns after {last} ns")
-        last = msg.t_ns
-        yield msg
+def merge_in_windows(sources: Iterable[Iterable[Message]], window_ns: int = MERGE_WINDOW_NS) -> Iterator[Message]:
+    """``heapq.merge(*sources, key=t_ns)`` of sources each in time order: the messages of
+    every source up to the window's end, in the sources' order, then one stable sort of
+    them (ties in the sources' order, as the merge has them), so no heap step per message.
+    :class:`OutOfOrder` for a source that goes back in time."""
+    sources = [iter(source) for source in sources]
+    heads = [next(source, None) for source in sources]     # each source's next message not yet taken
+    while True:
+        start = min((head.t_ns for head in heads if head is not None), default=None)
+        if start is None:
+            return
+        end, batch = start + window_ns, []
+        for k, source in enumerate(sources):
+            head = heads[k]
+            if head is None or head.t_ns >= end:
+                continue
+            batch.append(head)
+            last, heads[k] = head.t_ns, None
+            for msg in source:
+                t = msg.t_ns
+                if t < last:
+                    raise OutOfOrder(f"{msg.topic} at {t} ns after {last} ns")
+                last = t
+                if t >= end:
+                    heads[k] = msg
+                    break
+                batch.append(msg)
+        batch.sort(key=_TIME)
+        yield from batch

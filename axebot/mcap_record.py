@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable
 
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
@@ -53,18 +53,14 @@ def _write(path: Path, stream, messages: Iterable) -> None:
     with open(path, "wb") as out:
         recorder = _Recorder(out)
         schema_ids: dict[tuple[str, str, bytes], int] = {}
-        channel_ids: dict[str, int] = {}
-        for msg in messages:
-            channel = channel_ids.get(msg.topic)
-            if channel is None:
-                ch = stream.channels[msg.topic]
-                key = (ch.schema_name, ch.schema_encoding, ch.schema_data)
-                if key not in schema_ids:
-                    schema_ids[key] = recorder.writer.register_schema(ch.schema_name, ch.schema_encoding,
-                                                                      ch.schema_data)
-                channel = channel_ids[msg.topic] = recorder.writer.register_channel(
-                    msg.topic, ch.message_encoding, schema_ids[key])
-            recorder.add(channel, msg.t_ns, msg.data)
+
+        def register(topic: str) -> int:
+            ch = stream.channels[topic]
+            key = (ch.schema_name, ch.schema_encoding, ch.schema_data)
+            if key not in schema_ids:
+                schema_ids[key] = recorder.writer.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data)
+            return recorder.writer.register_channel(topic, ch.message_encoding, schema_ids[key])
+        recorder.add_all(messages, register)
         recorder.finish()
 
 
@@ -89,33 +85,57 @@ class _Recorder:
     def __init__(self, out) -> None:
         self.writer = Writer(out, compression=CompressionType.ZSTD)
         self.writer.start(profile=PROFILE, library=LIBRARY)
-        self._chunks = self.writer._Writer__chunk_builder
+        self._chunk = self.writer._Writer__chunk_builder
         self._chunk_size = self.writer._Writer__chunk_size
         self._finalize_chunk = self.writer._Writer__finalize_chunk
         self._statistics = self.writer._Writer__statistics
         self._sequence: dict[int, int] = {}
+        self._channels: dict[str, int] = {}
         self._first_ns: int | None = None
         self._last_ns = 0
 
-    def add(self, channel: int, t_ns: int, data: bytes) -> None:
-        chunk = self._chunks
-        sequence = self._sequence[channel] = self._sequence.get(channel, 0) + 1
-        if self._first_ns is None:
-            self._first_ns = t_ns
-        self._last_ns = t_ns
-        if chunk.num_messages == 0:
-            chunk.message_start_time = t_ns
-        chunk.message_end_time = t_ns
+    def add_all(self, messages: Iterable, register: Callable[[str], int]) -> None:
+        """Every message ``(t_ns, topic, data)``, in time order; ``register(topic)`` gives a
+        new topic its channel (its records go into the open chunk, which may close it).
+
+        The open chunk's count, times and write position are followed in local names and
+        handed to the chunk before anything of the mcap package's reads them."""
+        chunk, chunk_size, finalize, head = self._chunk, self._chunk_size, self._finalize_chunk, MESSAGE_HEAD.pack
+        sequence, indices, channels = self._sequence, self._chunk.message_indices, self._channels
+        opcode = Opcode.MESSAGE
         buffer = chunk.record_writer._buffer
-        index = chunk.message_indices.get(channel)
-        if index is None:
-            index = chunk.message_indices[channel] = _MessageIndex(channel_id=channel, records=[])
-        index.records += (t_ns, buffer.tell())
-        chunk.num_messages += 1
-        buffer.write(MESSAGE_HEAD.pack(Opcode.MESSAGE, MESSAGE_FIELDS + len(data), channel, sequence, t_ns, t_ns))
-        buffer.write(data)
-        if buffer.tell() > self._chunk_size:
-            self._finalize_chunk()
+        position, count, start_ns = buffer.tell(), chunk.num_messages, chunk.message_start_time
+        last_ns = self._last_ns
+        for t_ns, topic, data in messages:
+            channel = channels.get(topic)
+            if channel is None:
+                chunk.num_messages, chunk.message_start_time, chunk.message_end_time = count, start_ns, last_ns
+                channel = channels[topic] = register(topic)
+                buffer = chunk.record_writer._buffer
+                position, count, start_ns = buffer.tell(), chunk.num_messages, chunk.message_start_time
+                if self._first_ns is None:
+                    self._first_ns = t_ns
+            if count == 0:
+                start_ns = t_ns
+            number = sequence[channel] = sequence.get(channel, 0) + 1
+            index = indices.get(channel)
+            if index is None:
+                index = indices[channel] = _MessageIndex(channel_id=channel, records=[])
+            index.records += (t_ns, position)
+            count += 1
+            buffer.write(head(opcode, MESSAGE_FIELDS + len(data), channel, number, t_ns, t_ns))
+            buffer.write(data)
+            position += MESSAGE_HEAD.size + len(data)
+            last_ns = t_ns
+            if position > chunk_size:
+                chunk.num_messages, chunk.message_start_time, chunk.message_end_time = count, start_ns, t_ns
+                finalize()
+                buffer = chunk.record_writer._buffer
+                position, count = buffer.tell(), 0
+        self._last_ns = last_ns
+        chunk.num_messages, chunk.message_start_time = count, start_ns
+        if count:
+            chunk.message_end_time = last_ns
 
     def finish(self) -> None:
         stats = self._statistics

@@ -176,7 +176,9 @@ class TraceSummary:
                         isr_ns.setdefault(name, 0)
                         continue
                     if kind == "isr_exit":
-                        if name in isrs:
+                        if isrs and isrs[-1] == name:       # the innermost, as nearly always
+                            isrs.pop()
+                        elif name in isrs:
                             del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
                         continue
                     if arg == "running":
