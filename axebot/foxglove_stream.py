@@ -54,8 +54,10 @@ with warnings.catch_warnings():
 WORLD, BASE, ODOM = "world", "base_link", "odometry"
 CPU_WINDOW_NS = 100_000_000
 CIRCLE_POINTS = 181
-CPU_OWNER_KINDS = frozenset({"task_state", "isr_enter", "isr_exit"})     # the records that change who has the CPU
-TRACE_MESSAGE_KINDS = CPU_OWNER_KINDS | {"pin", "mark"}                 # the records the recording reads
+_NOT_YET = object()                    # what a trace unpacker gives before its next whole record
+ISR_ENTER, ISR_EXIT, TASK_STATE, PIN_OR_MARK = range(4)
+TRACE_MESSAGE_KINDS = {"isr_enter": ISR_ENTER, "isr_exit": ISR_EXIT, "task_state": TASK_STATE,   # the records
+                       "pin": PIN_OR_MARK, "mark": PIN_OR_MARK}                                # the recording reads
 READ_BLOCK = 1 << 16                   # a file is read this much at a time: memory stays flat however long the run
 CAN_ERR_FLAG = 0x20000000              # candump's error-frame bit in the identifier
 UART_STAMP = re.compile(r"^\$AXB,(-?\d+),")
@@ -230,7 +232,8 @@ class CsvTable:
 
 class _CpuLoad:
     """Busy fraction of each 100 ms of the PSoC, as ``nodes.rtos.analysis.cpu_segments``
-    counts it (an ISR, or any task but idle, has the CPU), one window at a time."""
+    counts it (an ISR, or any task but idle, has the CPU), one window at a time: who has the
+    CPU (``RunStream._trace_events`` follows the trace's records) and the open window's count."""
 
     def __init__(self, window_ns: int = CPU_WINDOW_NS) -> None:
         self.window_ns = window_ns
@@ -252,33 +255,6 @@ class _CpuLoad:
         if self.busy and t_ns > self.since:
             self.busy_ns += t_ns - self.since
         self.since = max(self.since, t_ns)
-        return done
-
-    def event(self, t_ns: int, kind: str, name: str, arg: Any) -> list[tuple[int, float]]:
-        """The windows that end by ``t_ns``; a record that changes no owner within the open
-        window needs nothing counted (the busy time since the last change is added at the next)."""
-        if t_ns >= self.window_end:
-            done = self.advance(t_ns)
-        elif kind not in CPU_OWNER_KINDS:
-            return ()
-        else:
-            done = ()
-            if t_ns > self.since:
-                if self.busy:
-                    self.busy_ns += t_ns - self.since
-                self.since = t_ns
-        if kind == "task_state":
-            if arg == "running":
-                self.running = name
-            elif self.running == name:
-                self.running = None
-        elif kind == "isr_enter":
-            self.isrs.append(name)
-        elif kind == "isr_exit" and name in self.isrs:
-            del self.isrs[len(self.isrs) - 1 - self.isrs[::-1].index(name)]
-        else:
-            return done
-        self.busy = bool(self.isrs) or (self.running is not None and not is_idle_task(self.running))
         return done
 
 
@@ -585,14 +561,14 @@ class RunStream:
     def _trace_events(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
         """The trace's messages: the CPU windows it closes, task states, pins and marks.
 
-        The messages :meth:`_CpuLoad.event` and :meth:`_trace_event` make, record by
-        record; the CPU's owner is followed here in local names (a trace has a record every
-        few microseconds) and handed back to ``r.cpu`` before a window closes and when
-        the file's new records are done, so a later poll goes on from the same state."""
+        Record by record, the CPU's owner is followed here in local names (a trace has a
+        record every few microseconds) and handed back to ``r.cpu`` before a window closes
+        and when the file's new records are done, so a later poll goes on from the same state."""
         path = r.dir / TRACE_FILE
         last = None
         # new_message(Message, fields) is Message(*fields) without the named tuple's Python-level __new__
         cpu, states, epoch_ns, new_message = r.cpu, r.task_states, self.epoch_ns, tuple.__new__
+        codes = TRACE_MESSAGE_KINDS
         try:
             src = open(path, "rb")
         except FileNotFoundError:
@@ -606,25 +582,39 @@ class RunStream:
                     while chunk := src.read(READ_BLOCK):
                         r.trace_offset += len(chunk)
                         r.trace.feed(chunk)
+                        if r.trace_header is None:
+                            header = next(r.trace, _NOT_YET)
+                            if header is _NOT_YET:
+                                continue            # not all of it yet
+                            if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
+                                raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
+                            r.trace_header = header
+                        record = None
                         for record in r.trace:
-                            if r.trace_header is None:
-                                if not isinstance(record, dict) or record.get("format") != TRACE_FORMAT:
-                                    raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
-                                r.trace_header = record
-                                continue
-                            t_ns, kind = record[0], record[1]
-                            last = t_ns
+                            t_ns, code = record[0], codes.get(record[1])
                             if t_ns >= window_end:
                                 cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
                                 yield from self._cpu_windows(r, emit, cpu.advance(t_ns))
                                 window_end, since, busy_ns = cpu.window_end, cpu.since, cpu.busy_ns
-                            elif kind not in TRACE_MESSAGE_KINDS:
+                                if code is None:
+                                    continue
+                            elif code is None:
                                 continue
-                            elif kind in CPU_OWNER_KINDS and t_ns > since:
+                            elif code != PIN_OR_MARK and t_ns > since:
                                 if busy:
                                     busy_ns += t_ns - since
                                 since = t_ns
-                            if kind == "task_state":
+                            if code == ISR_ENTER:
+                                isrs.append(record[2])
+                                busy = True
+                            elif code == ISR_EXIT:
+                                name = record[2]
+                                if isrs and isrs[-1] == name:       # the innermost, as nearly always
+                                    isrs.pop()
+                                elif name in isrs:
+                                    del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
+                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
+                            elif code == TASK_STATE:
                                 name, arg = record[2], record[3] if len(record) > 3 else None
                                 if arg == "running":
                                     running = name
@@ -639,19 +629,11 @@ class RunStream:
                                     yield message
                                 else:
                                     yield new_message(Message, (t_ns + epoch_ns, message.topic, message.data))
-                            elif kind == "isr_enter":
-                                isrs.append(record[2])
-                                busy = True
-                            elif kind == "isr_exit":
-                                name = record[2]
-                                if isrs and isrs[-1] == name:       # the innermost, as nearly always
-                                    isrs.pop()
-                                elif name in isrs:
-                                    del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
-                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
-                            elif kind == "pin" or kind == "mark":
-                                yield from self._trace_event(r, emit, t_ns, kind, record[2],
+                            else:
+                                yield from self._trace_event(r, emit, t_ns, record[1], record[2],
                                                              record[3] if len(record) > 3 else None)
+                        if record is not None:
+                            last = record[0]
                 finally:
                     cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
         if final:
