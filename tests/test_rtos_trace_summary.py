@@ -47,4 +47,15 @@ def test_generated_traces_summarise_as_the_analysis(steps, end_ns, named):
                                        "b": {"priority": 1, "deadline_ns": 9_000}} if named else {}}
     if end_ns is not None:
         header["run"] = {"end_ns": end_ns}
-    assert TraceSummary(header).feed_all(events).to_json() == analyse(header, events).to_json()
+    expected = analyse(header, events).to_json()
+    assert TraceSummary(header).feed_all(events).to_json() == expected
+    # one record at a time, and the file's own lists (no arg: three items), in blocks
+    one_by_one = TraceSummary(header)
+    for ev in events:
+        one_by_one.feed(ev)
+    assert one_by_one.to_json() == expected
+    raw = [list(ev) if ev.arg is not None else list(ev[:3]) for ev in events]
+    in_blocks = TraceSummary(header)
+    for k in range(0, len(raw), 7):
+        in_blocks.feed_all(raw[k:k + 7])
+    assert in_blocks.to_json() == expected
