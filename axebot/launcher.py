@@ -166,21 +166,27 @@ def run_inline_cli(run_dir: Path, run_id: str, scenario: dict[str, Any], speed: 
                              "robots": fleet.robot_count(scenario), "network": topology.name})
     say(f"axebot: inline run {run_id} ({announced_name(scenario, topology)}, speed {'max' if speed is None else speed}, "
         f"{duration:.3f} s virtual) in {run_dir}")
+    from axebot.recording_job import RecordingJob
+    # forked now, before the run opens its files: the recorder's libraries load on the other
+    # core while the run goes on in this one's thread
+    recording = RecordingJob(run_dir)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = InlineRun(scenario, run_dir, duration, speed, warn=lambda msg: print(f"axebot: {msg}", file=sys.stderr),
                           topology=topology).run(should_stop=stop.is_set, recording=False)
+    except BaseException:
+        recording.cancel()
+        raise
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     runs.update_run(run_dir, state="finished" if stats["ended_by"] == "duration" else "stopped")
     # the network's objects live until the process ends: frozen, the collector walks them no
-    # more (not in the collections of the summary, not in the exit's), and the recording's
-    # forked child shares their pages instead of copying the ones a collection would touch
+    # more (not in the collections of the summary, not in the exit's)
     gc.freeze()
     from axebot.plot_cli import summary_then_plots
-    summary_then_plots(run_dir, say, json_summary, recording=True)
+    summary_then_plots(run_dir, say, json_summary, recording=recording)
     say(f"  real-time factor {stats['real_time_factor']:g} ({stats['rounds_per_virtual_s']:g} rounds per virtual s)")
     return 0
 

@@ -14,10 +14,13 @@ import json
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from network import run_files, runs
 from network.errors import UserError
+
+if TYPE_CHECKING:
+    from axebot.recording_job import RecordingJob
 
 PLOT_LOG = "plot.log"          # in the run's logs/: what the background plotter said
 
@@ -61,18 +64,19 @@ def draw_later(run_dir: Path) -> subprocess.Popen:
     return proc
 
 
-def summary_then_plots(run_dir: Path, say: Any, json_summary: bool, recording: bool = False) -> dict[str, Any]:
+def summary_then_plots(run_dir: Path, say: Any, json_summary: bool,
+                       recording: "RecordingJob | None" = None) -> dict[str, Any]:
     """What ``axebot up`` does once a run has ended: the summary printed at once, its
-    figures drawn afterwards in the background; ``recording`` also writes ``run.mcap``,
-    beside the summary (``axebot/recording_job.py``), whole before this returns."""
-    from axebot.recording_job import RecordingJob
+    figures drawn afterwards in the background; ``recording`` writes ``run.mcap`` beside
+    the summary (``axebot/recording_job.py``), whole before this returns."""
     from axebot.report import summarise
-    job = RecordingJob(run_dir) if recording else None
+    if recording is not None:
+        recording.start()
     try:
-        summary = summarise(run_dir, plots_later=True, recording=job.wait if job else None)
+        summary = summarise(run_dir, plots_later=True, recording=recording.wait if recording else None)
     finally:
-        if job is not None:
-            job.wait()
+        if recording is not None:
+            recording.wait()
     print(json.dumps(summary, sort_keys=True), flush=True) if json_summary else say(summary["text"])
     if summary.get("plots"):
         draw_later(run_dir)

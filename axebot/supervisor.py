@@ -304,7 +304,8 @@ class Processes:
 
     def _summary(self, say: Any, json_summary: bool) -> None:
         from axebot.plot_cli import summary_then_plots
-        summary_then_plots(self.run_dir, say, json_summary, recording=True)
+        from axebot.recording_job import RecordingJob
+        summary_then_plots(self.run_dir, say, json_summary, recording=RecordingJob(self.run_dir))
 
     def _fail(self, role: str, why: str, say: Any) -> int:
         failure = self.run_dir / run_files.FAILURE

@@ -4,8 +4,8 @@ that follows the run (run.mcap, the summary).
 Each length runs ``axebot up --inline --scenario point --speed max --duration D`` as a
 child of its own under ``/usr/bin/time -v`` (its peak RSS, "Maximum resident set size"),
 its resident memory sampled from ``/proc/<pid>/status`` meanwhile. ``hub_stats.json``
-appears when the loop has ended, so the wall time from then to the child's exit is the
-end-of-run work. The figures are side by side in one run; the ratio is against the
+is written when the loop has ended, so the wall time from its modification time to the
+child's exit (``wait`` returns at once) is the end-of-run work. The figures are side by side in one run; the ratio is against the
 first length.
 
     .venv/bin/python benchmarks/bench_memory.py --durations 60 300 900 3600
@@ -40,32 +40,34 @@ def rss_kb(pid: int) -> int | None:
 def run(duration_s: float, run_dir: Path) -> dict:
     cmd = ["/usr/bin/time", "-v", sys.executable, "-m", "axebot", "up", "--inline", "--scenario", "point",
            "--speed", "max", "--duration", f"{duration_s:g}", "--run-dir", str(run_dir)]
-    started = time.monotonic()
+    started = time.time()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     child = None
-    loop_end = None
     samples: list[tuple[float, int]] = []
-    while proc.poll() is None:
+    while True:
         if child is None:
             kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
             try:
                 child = int(kids.read_text().split()[0])
             except (FileNotFoundError, IndexError, ValueError):
                 pass
-        if loop_end is None and (run_dir / "hub_stats.json").exists():
-            loop_end = time.monotonic()
         if child is not None:
             kb = rss_kb(child)
             if kb is not None:
-                samples.append((time.monotonic() - started, kb))
-        time.sleep(SAMPLE_S)
-    ended = time.monotonic()
+                samples.append((time.time() - started, kb))
+        try:
+            proc.wait(timeout=SAMPLE_S)
+            break
+        except subprocess.TimeoutExpired:
+            pass
+    ended = time.time()
     err = proc.stderr.read()
     if proc.returncode != 0:
         raise SystemExit(f"axebot up --duration {duration_s:g} failed:\n{err[-2000:]}")
     peak = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", err).group(1))
     cpu = sum(float(m) for m in re.findall(r"(?:User|System) time \(seconds\): ([\d.]+)", err))
-    loop_end = loop_end or ended
+    stats = run_dir / "hub_stats.json"
+    loop_end = stats.stat().st_mtime if stats.exists() else ended
     in_run = [kb for t, kb in samples if t <= loop_end - started]
     return {"duration_s": duration_s, "wall_s": ended - started, "cpu_s": cpu, "peak_rss_mb": peak / 1024,
             "run_rss_mb": {"at_quarter": _at(in_run, 0.25), "at_half": _at(in_run, 0.5), "at_end": _at(in_run, 1.0)},

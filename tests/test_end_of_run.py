@@ -45,7 +45,7 @@ def test_the_recording_written_beside_the_summary_is_the_one_written_alone(ended
     job = RecordingJob(run_dir)
     # pytest runs the test in its one thread: the job is a child of its own
     assert (job._pid is not None) == (threading.active_count() == 1)
-    summary = summarise(run_dir, plots_later=True, recording=job.wait)
+    summary = summarise(run_dir, plots_later=True, recording=job.start().wait)
     assert summary["recording"] == str(run_dir / "run.mcap")
     assert "recording" in summary["text"]
     alone = write_mcap(ended_run, tmp_path / "alone.mcap")
@@ -65,6 +65,19 @@ def test_a_failing_child_leaves_its_error_to_the_parent_with_the_same_message(en
         RecordingJob(run_dir).wait()
     assert str(beside.value) == str(alone.value)
     assert not (run_dir / "run.mcap").exists()
+
+
+def test_a_job_cancelled_before_its_start_writes_nothing_and_leaves_no_child(ended_run, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(ended_run, run_dir)
+    job = RecordingJob(run_dir)
+    pid = job._pid
+    job.cancel()
+    job.wait()
+    assert not (run_dir / "run.mcap").exists()
+    if pid is not None:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
 
 
 def test_a_process_with_other_threads_writes_the_recording_itself(ended_run, tmp_path):
