@@ -103,6 +103,15 @@ def _json(value: dict[str, Any]) -> bytes:
     return _COMPACT_JSON.encode(value).encode()
 
 
+def _pwm_json(duties: list[float], changed: int) -> bytes:
+    """``_json`` of a PWM message, formatted: a float's JSON is its repr (as the encoder
+    writes it) but for a NaN or an infinity, which go to the encoder."""
+    d1, d2, d3 = map(repr, duties)
+    if "n" in d1 + d2 + d3:        # "nan", "inf": a finite float's repr has no n
+        return _json({"duty1": duties[0], "duty2": duties[1], "duty3": duties[2], "changed": changed})
+    return ('{"changed":%d,"duty1":%s,"duty2":%s,"duty3":%s}' % (changed, d1, d2, d3)).encode()
+
+
 
 def _yaw(theta: float) -> Any:
     return fm.Quaternion(x=0.0, y=0.0, z=math.sin(theta / 2.0), w=math.cos(theta / 2.0))
@@ -657,8 +666,7 @@ class RunStream:
         if kind == "pin" and self.pwm_period and self._pwm_index(name) is not None:
             index = self._pwm_index(name)
             r.duties[index] = arg / self.pwm_period
-            yield emit(t_ns, "/psoc/pwm", _json({"duty1": r.duties[0], "duty2": r.duties[1],
-                                                "duty3": r.duties[2], "changed": index + 1}))
+            yield emit(t_ns, "/psoc/pwm", _pwm_json(r.duties, index + 1))
         elif kind == "mark" and name == "wheel_setpoints":
             yield emit(t_ns, "/psoc/wheel_setpoints", _json({f"wheel{k + 1}_radps": float(v) for k, v in enumerate(arg)}))
         elif kind == "mark" and name == "reference":

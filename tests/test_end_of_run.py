@@ -153,3 +153,11 @@ def test_a_bad_trace_read_in_blocks_fails_as_read_one_by_one(tmp_path, records):
     with pytest.raises(ValueError) as in_blocks:
         list(iter_trace_blocks(path)[1])
     assert str(in_blocks.value) == str(one_by_one.value)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=3, max_size=3), st.integers(1, 3))
+def test_a_pwm_message_formatted_is_the_json_encoders(duties, changed):
+    from axebot.foxglove_stream import _json, _pwm_json
+    assert _pwm_json(duties, changed) == _json({"duty1": duties[0], "duty2": duties[1], "duty3": duties[2],
+                                                "changed": changed})
