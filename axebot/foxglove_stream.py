@@ -27,7 +27,7 @@ import json
 import math
 import re
 import warnings
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
@@ -101,6 +101,25 @@ _COMPACT_JSON = json.JSONEncoder(sort_keys=True, separators=(",", ":"))    # jso
 
 def _json(value: dict[str, Any]) -> bytes:
     return _COMPACT_JSON.encode(value).encode()
+
+
+class _FloatObject:
+    """``_json`` of a dict with these keys and float values (``float()`` of each first),
+    formatted: a float's JSON is its repr (as the encoder writes it) but for a NaN or an
+    infinity, which go to the encoder. For the rows of a table and a frame's signals, each
+    with the same keys message after message."""
+
+    def __init__(self, keys: Iterable[str]) -> None:
+        self.keys = sorted(keys)
+        # itemgetter of one key gives the value, not a tuple of it
+        self._values = itemgetter(*self.keys) if len(self.keys) > 1 else lambda d: tuple(d[k] for k in self.keys)
+        self._format = "{" + ",".join(json.dumps(k).replace("%", "%%") + ":%s" for k in self.keys) + "}"
+
+    def __call__(self, values: dict[str, Any]) -> bytes:
+        reprs = tuple(map(repr, map(float, self._values(values))))
+        if "n" in "".join(reprs):      # "nan", "inf": a finite float's repr has no n
+            return _json({k: float(values[k]) for k in self.keys})
+        return (self._format % reprs).encode()
 
 
 def _pwm_json(duties: list[float], changed: int) -> bytes:
@@ -377,6 +396,7 @@ class RunStream:
         self._schemas: dict[str, tuple] = {}
         self._pwm_pins: dict[str, int | None] = {}
         self._ray_primitives: dict[tuple[int, int], tuple[Any, Any, Any]] = {}
+        self._signals_json: dict[str, _FloatObject] = {}
         self.channels: dict[str, Channel] = {}
         self.robots = [_Robot(self.run_dir, self.scenario, k)
                        for k in range(1, fleet.robot_count(self.scenario) + 1)]
@@ -470,9 +490,11 @@ class RunStream:
                topics: tuple[str, str, str], schema: str, title: str) -> Iterator[Message]:
         """A transform, a pose and every column of each new row of a pose table."""
         tf_topic, pose_topic, state_topic = topics
-        columns = None
+        columns = state = None
         for row in table.iter_rows(final):
-            columns = columns or _json_schema(schema, _numbers(c for c in table.columns if c != "t_ns"), title)
+            if columns is None:
+                columns = _json_schema(schema, _numbers(c for c in table.columns if c != "t_ns"), title)
+                state = _FloatObject(k for k in row if k != "t_ns")
             t = int(row["t_ns"])
             x, y, theta = (row[k] for k in keys)
             stamp = self._stamp(t)
@@ -480,7 +502,7 @@ class RunStream:
                 timestamp=stamp, parent_frame_id=WORLD, child_frame_id=child,
                 translation=fm.Vector3(x=x, y=y, z=0.0), rotation=_yaw(theta)).encode())
             yield emit(t, pose_topic, fm.PoseInFrame(timestamp=stamp, frame_id=WORLD, pose=_pose(x, y, theta)).encode())
-            yield emit(t, state_topic, _json({k: v for k, v in row.items() if k != "t_ns"}), columns)
+            yield emit(t, state_topic, state(row), columns)
 
     def _commands(self, r: _Robot, emit) -> Iterator[Message]:
         """Goals and circles at the instant they were told (the mission's at_s, a CLI
@@ -528,7 +550,10 @@ class RunStream:
             if signals is not None:
                 if name not in self._schemas:
                     self._schemas[name] = _can_signal_schema(self.codec, name)
-                yield emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), self._schemas[name])
+                signals_json = self._signals_json.get(name)
+                if signals_json is None or signals_json.keys != sorted(signals):
+                    signals_json = self._signals_json[name] = _FloatObject(signals)
+                yield emit(t, f"/can/{name}", signals_json(signals), self._schemas[name])
                 if name == "Ranges" and self.mount_angles:
                     yield self._rays(r, emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
 

@@ -95,7 +95,8 @@ def _child(run_dir: Path, waits_on: int) -> int:
         # a Ctrl-C at the terminal stops the run, and the parent still asks for its recording
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         from axebot.mcap_record import write_mcap
-        import axebot.foxglove_stream  # noqa: F401  (what write_mcap imports when it starts)
+        # what write_mcap imports when it starts, and what its reader of the run imports
+        import axebot.foxglove_stream, network.conductor, nodes.psoc.config  # noqa: F401,E401
         # what the child has now lives until it ends: no collection of the recording walks it
         gc.freeze()
         if os.read(waits_on, len(WRITE)) != WRITE:

@@ -161,3 +161,11 @@ def test_a_pwm_message_formatted_is_the_json_encoders(duties, changed):
     from axebot.foxglove_stream import _json, _pwm_json
     assert _pwm_json(duties, changed) == _json({"duty1": duties[0], "duty2": duties[1], "duty3": duties[2],
                                                 "changed": changed})
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.text(max_size=8), st.floats(allow_nan=True, allow_infinity=True) | st.integers(-9, 9),
+                       max_size=6))
+def test_a_dict_of_floats_formatted_is_the_json_encoders(values):
+    from axebot.foxglove_stream import _FloatObject, _json
+    assert _FloatObject(values)(values) == _json({k: float(v) for k, v in values.items()})
