@@ -23,12 +23,11 @@ the world frame shows the whole fleet.
 
 from __future__ import annotations
 
-import heapq
 import json
 import math
 import re
 import warnings
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, NamedTuple
 
@@ -55,7 +54,10 @@ with warnings.catch_warnings():
 WORLD, BASE, ODOM = "world", "base_link", "odometry"
 CPU_WINDOW_NS = 100_000_000
 CIRCLE_POINTS = 181
-CPU_OWNER_KINDS = frozenset({"task_state", "isr_enter", "isr_exit"})     # the records that change who has the CPU
+_NOT_YET = object()                    # what a trace unpacker gives before its next whole record
+ISR_ENTER, ISR_EXIT, TASK_STATE, PIN_OR_MARK = range(4)
+TRACE_MESSAGE_KINDS = {"isr_enter": ISR_ENTER, "isr_exit": ISR_EXIT, "task_state": TASK_STATE,   # the records
+                       "pin": PIN_OR_MARK, "mark": PIN_OR_MARK}                                # the recording reads
 READ_BLOCK = 1 << 16                   # a file is read this much at a time: memory stays flat however long the run
 CAN_ERR_FLAG = 0x20000000              # candump's error-frame bit in the identifier
 UART_STAMP = re.compile(r"^\$AXB,(-?\d+),")
@@ -94,8 +96,39 @@ def _numbers(names: Iterable[str], what: str = "") -> dict[str, Any]:
     return {name: {"type": "number", **({"description": what} if what else {})} for name in names}
 
 
+_COMPACT_JSON = json.JSONEncoder(sort_keys=True, separators=(",", ":"))    # json.dumps's, made once
+
+
 def _json(value: dict[str, Any]) -> bytes:
-    return json.dumps(value, sort_keys=True, separators=(",", ":")).encode()
+    return _COMPACT_JSON.encode(value).encode()
+
+
+class _FloatObject:
+    """``_json`` of a dict with these keys and float values (``float()`` of each first),
+    formatted: a float's JSON is its repr (as the encoder writes it) but for a NaN or an
+    infinity, which go to the encoder. For the rows of a table and a frame's signals, each
+    with the same keys message after message."""
+
+    def __init__(self, keys: Iterable[str]) -> None:
+        self.keys = sorted(keys)
+        # itemgetter of one key gives the value, not a tuple of it
+        self._values = itemgetter(*self.keys) if len(self.keys) > 1 else lambda d: tuple(d[k] for k in self.keys)
+        self._format = "{" + ",".join(json.dumps(k).replace("%", "%%") + ":%s" for k in self.keys) + "}"
+
+    def __call__(self, values: dict[str, Any]) -> bytes:
+        reprs = tuple(map(repr, map(float, self._values(values))))
+        if "n" in "".join(reprs):      # "nan", "inf": a finite float's repr has no n
+            return _json({k: float(values[k]) for k in self.keys})
+        return (self._format % reprs).encode()
+
+
+def _pwm_json(duties: list[float], changed: int) -> bytes:
+    """``_json`` of a PWM message, formatted: a float's JSON is its repr (as the encoder
+    writes it) but for a NaN or an infinity, which go to the encoder."""
+    d1, d2, d3 = map(repr, duties)
+    if "n" in d1 + d2 + d3:        # "nan", "inf": a finite float's repr has no n
+        return _json({"duty1": duties[0], "duty2": duties[1], "duty3": duties[2], "changed": changed})
+    return ('{"changed":%d,"duty1":%s,"duty2":%s,"duty3":%s}' % (changed, d1, d2, d3)).encode()
 
 
 
@@ -227,7 +260,8 @@ class CsvTable:
 
 class _CpuLoad:
     """Busy fraction of each 100 ms of the PSoC, as ``nodes.rtos.analysis.cpu_segments``
-    counts it (an ISR, or any task but idle, has the CPU), one window at a time."""
+    counts it (an ISR, or any task but idle, has the CPU), one window at a time: who has the
+    CPU (``RunStream._trace_events`` follows the trace's records) and the open window's count."""
 
     def __init__(self, window_ns: int = CPU_WINDOW_NS) -> None:
         self.window_ns = window_ns
@@ -249,33 +283,6 @@ class _CpuLoad:
         if self.busy and t_ns > self.since:
             self.busy_ns += t_ns - self.since
         self.since = max(self.since, t_ns)
-        return done
-
-    def event(self, t_ns: int, kind: str, name: str, arg: Any) -> list[tuple[int, float]]:
-        """The windows that end by ``t_ns``; a record that changes no owner within the open
-        window needs nothing counted (the busy time since the last change is added at the next)."""
-        if t_ns >= self.window_end:
-            done = self.advance(t_ns)
-        elif kind not in CPU_OWNER_KINDS:
-            return ()
-        else:
-            done = ()
-            if t_ns > self.since:
-                if self.busy:
-                    self.busy_ns += t_ns - self.since
-                self.since = t_ns
-        if kind == "task_state":
-            if arg == "running":
-                self.running = name
-            elif self.running == name:
-                self.running = None
-        elif kind == "isr_enter":
-            self.isrs.append(name)
-        elif kind == "isr_exit" and name in self.isrs:
-            del self.isrs[len(self.isrs) - 1 - self.isrs[::-1].index(name)]
-        else:
-            return done
-        self.busy = bool(self.isrs) or (self.running is not None and not is_idle_task(self.running))
         return done
 
 
@@ -350,7 +357,7 @@ class _Robot:
         self.uart_line = 0
         self.now_ns = -1                   # its ground truth's latest instant: commands up to it are shown
         self.told: set[tuple] = set()
-        self.task_states: dict[tuple[str, str], bytes] = {}
+        self.task_states: dict[tuple[str, str], Message] = {}     # each state's first message, its topic and bytes
 
     def file(self, name: str) -> str:
         """``name`` as the run directory has it (``robot2/uart.log``)."""
@@ -387,6 +394,9 @@ class RunStream:
         self.epoch_ns = run_epoch_ns(self.scenario)
         self.codec = run_codec(self.run_dir)
         self._schemas: dict[str, tuple] = {}
+        self._pwm_pins: dict[str, int | None] = {}
+        self._ray_primitives: dict[tuple[int, int], tuple[Any, Any, Any]] = {}
+        self._signals_json: dict[str, _FloatObject] = {}
         self.channels: dict[str, Channel] = {}
         self.robots = [_Robot(self.run_dir, self.scenario, k)
                        for k in range(1, fleet.robot_count(self.scenario) + 1)]
@@ -410,12 +420,12 @@ class RunStream:
         each file read once a block at a time: memory stays flat however long the run.
 
         Each source is in time order, so merging them (ties in the sources' order) is the
-        poll's stable sort; a source that goes back in time raises :class:`OutOfOrder`."""
+        poll's stable sort (:func:`merge_in_windows`); a source that goes back in time
+        raises :class:`OutOfOrder`."""
         for r in self.robots:
             # the commands up to the ground truth's end, as the poll has them once it read it all
             r.now_ns = r.truth.last_t_ns()
-        return heapq.merge(*(_in_order(source) for source in self._sources(final=True, eager_commands=True)),
-                           key=_TIME)
+        return merge_in_windows(self._sources(final=True, eager_commands=True))
 
     def _sources(self, final: bool, eager_commands: bool = False) -> list[Iterable[Message]]:
         sources: list[Iterable[Message]] = []
@@ -480,9 +490,11 @@ class RunStream:
                topics: tuple[str, str, str], schema: str, title: str) -> Iterator[Message]:
         """A transform, a pose and every column of each new row of a pose table."""
         tf_topic, pose_topic, state_topic = topics
-        columns = None
+        columns = state = None
         for row in table.iter_rows(final):
-            columns = columns or _json_schema(schema, _numbers(c for c in table.columns if c != "t_ns"), title)
+            if columns is None:
+                columns = _json_schema(schema, _numbers(c for c in table.columns if c != "t_ns"), title)
+                state = _FloatObject(k for k in row if k != "t_ns")
             t = int(row["t_ns"])
             x, y, theta = (row[k] for k in keys)
             stamp = self._stamp(t)
@@ -490,7 +502,7 @@ class RunStream:
                 timestamp=stamp, parent_frame_id=WORLD, child_frame_id=child,
                 translation=fm.Vector3(x=x, y=y, z=0.0), rotation=_yaw(theta)).encode())
             yield emit(t, pose_topic, fm.PoseInFrame(timestamp=stamp, frame_id=WORLD, pose=_pose(x, y, theta)).encode())
-            yield emit(t, state_topic, _json({k: v for k, v in row.items() if k != "t_ns"}), columns)
+            yield emit(t, state_topic, state(row), columns)
 
     def _commands(self, r: _Robot, emit) -> Iterator[Message]:
         """Goals and circles at the instant they were told (the mission's at_s, a CLI
@@ -538,40 +550,59 @@ class RunStream:
             if signals is not None:
                 if name not in self._schemas:
                     self._schemas[name] = _can_signal_schema(self.codec, name)
-                yield emit(t, f"/can/{name}", _json({k: float(v) for k, v in signals.items()}), self._schemas[name])
+                signals_json = self._signals_json.get(name)
+                if signals_json is None or signals_json.keys != sorted(signals):
+                    signals_json = self._signals_json[name] = _FloatObject(signals)
+                yield emit(t, f"/can/{name}", signals_json(signals), self._schemas[name])
                 if name == "Ranges" and self.mount_angles:
                     yield self._rays(r, emit, t, [int(signals[f"range{k + 1}"]) for k in range(len(self.mount_angles))])
 
     def _rays(self, r: _Robot, emit, t: int, readings: list[int]) -> Message:
         """The eight GP2D02 as rays from the rim, as long as the distance each byte stands for."""
-        lines, texts = [], []
-        for angle, byte in zip(self.mount_angles, readings):
-            length_cm = distance_cm(byte, self.gp2d02)
-            c, s = math.cos(angle), math.sin(angle)
-            start = fm.Point3(x=self.rim_radius_m * c, y=self.rim_radius_m * s, z=0.05)
-            shown_cm = self.gp2d02.far_distance_cm if length_cm is None else length_cm
-            reach = self.rim_radius_m + shown_cm / 100.0
-            end = fm.Point3(x=reach * c, y=reach * s, z=0.05)
-            colour = (_colour(0.5, 0.5, 0.5, 0.35) if length_cm is None else
-                      _colour(1.0, 0.6, 0.0) if length_cm > self.gp2d02.max_range_cm else _colour(0.1, 0.9, 0.3))
-            lines.append(fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, pose=_pose(0.0, 0.0, 0.0),
-                                          thickness=0.015, scale_invariant=False, points=[start, end], color=colour))
-            label = "255 invalid" if byte >= 255 else f"{byte}: none" if length_cm is None else \
-                f"{byte}: {length_cm:.0f} cm"
-            texts.append(fm.TextPrimitive(pose=_pose(reach * c, reach * s, 0.0, 0.08), billboard=True, font_size=12.0,
-                                          scale_invariant=True, color=colour, text=label))
+        lines, texts, metadata = [], [], []
+        for k, byte in enumerate(readings):
+            primitives = self._ray_primitives.get((k, byte))
+            if primitives is None:    # eight sensors, 256 readings: each ray drawn once
+                primitives = self._ray_primitives[(k, byte)] = self._ray(k, byte)
+            lines.append(primitives[0])
+            texts.append(primitives[1])
+            metadata.append(primitives[2])
         # one topic for every robot's rays, told apart by entity id: a 3D panel showing
         # /scene/rays shows the whole fleet's
         entity = fm.SceneEntity(timestamp=self._stamp(t), frame_id=r.base, id=r.rays_entity, frame_locked=True,
-                                lines=lines, texts=texts,
-                                metadata=[fm.KeyValuePair(key=f"range{k + 1}", value=str(b))
-                                          for k, b in enumerate(readings)])
+                                lines=lines, texts=texts, metadata=metadata)
         return emit(t, "/scene/rays", fm.SceneUpdate(entities=[entity]).encode())
 
+    def _ray(self, k: int, byte: int) -> tuple[Any, Any, Any]:
+        """Sensor k's ray for reading ``byte``: its line, its label, its metadata entry."""
+        angle = self.mount_angles[k]
+        length_cm = distance_cm(byte, self.gp2d02)
+        c, s = math.cos(angle), math.sin(angle)
+        start = fm.Point3(x=self.rim_radius_m * c, y=self.rim_radius_m * s, z=0.05)
+        shown_cm = self.gp2d02.far_distance_cm if length_cm is None else length_cm
+        reach = self.rim_radius_m + shown_cm / 100.0
+        end = fm.Point3(x=reach * c, y=reach * s, z=0.05)
+        colour = (_colour(0.5, 0.5, 0.5, 0.35) if length_cm is None else
+                  _colour(1.0, 0.6, 0.0) if length_cm > self.gp2d02.max_range_cm else _colour(0.1, 0.9, 0.3))
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineList, pose=_pose(0.0, 0.0, 0.0),
+                                thickness=0.015, scale_invariant=False, points=[start, end], color=colour)
+        label = "255 invalid" if byte >= 255 else f"{byte}: none" if length_cm is None else \
+            f"{byte}: {length_cm:.0f} cm"
+        text = fm.TextPrimitive(pose=_pose(reach * c, reach * s, 0.0, 0.08), billboard=True, font_size=12.0,
+                                scale_invariant=True, color=colour, text=label)
+        return line, text, fm.KeyValuePair(key=f"range{k + 1}", value=str(byte))
+
     def _trace_events(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
+        """The trace's messages: the CPU windows it closes, task states, pins and marks.
+
+        Record by record, the CPU's owner is followed here in local names (a trace has a
+        record every few microseconds) and handed back to ``r.cpu`` before a window closes
+        and when the file's new records are done, so a later poll goes on from the same state."""
         path = r.dir / TRACE_FILE
         last = None
-        cpu, states = r.cpu, r.task_states
+        # new_message(Message, fields) is Message(*fields) without the named tuple's Python-level __new__
+        cpu, states, epoch_ns, new_message = r.cpu, r.task_states, self.epoch_ns, tuple.__new__
+        codes = TRACE_MESSAGE_KINDS
         try:
             src = open(path, "rb")
         except FileNotFoundError:
@@ -579,29 +610,66 @@ class RunStream:
         if src is not None:
             with src:
                 src.seek(r.trace_offset)
-                while chunk := src.read(READ_BLOCK):
-                    r.trace_offset += len(chunk)
-                    r.trace.feed(chunk)
-                    for record in r.trace:
+                window_end, since, busy, busy_ns = cpu.window_end, cpu.since, cpu.busy, cpu.busy_ns
+                running, isrs = cpu.running, cpu.isrs
+                try:
+                    while chunk := src.read(READ_BLOCK):
+                        r.trace_offset += len(chunk)
+                        r.trace.feed(chunk)
                         if r.trace_header is None:
-                            if not isinstance(record, dict) or record.get("format") != TRACE_FORMAT:
+                            header = next(r.trace, _NOT_YET)
+                            if header is _NOT_YET:
+                                continue            # not all of it yet
+                            if not isinstance(header, dict) or header.get("format") != TRACE_FORMAT:
                                 raise ValueError(f"{path}: not an AxeBot RTOS trace ({TRACE_FORMAT})")
-                            r.trace_header = record
-                            continue
-                        t_ns, kind, name = record[0], record[1], record[2]
-                        arg = record[3] if len(record) > 3 else None
-                        last = t_ns
-                        windows = cpu.event(t_ns, kind, name, arg)
-                        if windows:
-                            yield from self._cpu_windows(r, emit, windows)
-                        if kind == "task_state":
-                            key = (name, str(arg))
-                            data = states.get(key)
-                            if data is None:    # a handful of tasks in a handful of states: their bytes made once
-                                data = states[key] = _json({"task": name, "state": key[1]})
-                            yield emit(t_ns, f"/psoc/task/{name}", data, TASK_STATE_SCHEMA)
-                        elif kind == "pin" or kind == "mark":
-                            yield from self._trace_event(r, emit, t_ns, kind, name, arg)
+                            r.trace_header = header
+                        record = None
+                        for record in r.trace:
+                            t_ns, code = record[0], codes.get(record[1])
+                            if t_ns >= window_end:
+                                cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
+                                yield from self._cpu_windows(r, emit, cpu.advance(t_ns))
+                                window_end, since, busy_ns = cpu.window_end, cpu.since, cpu.busy_ns
+                                if code is None:
+                                    continue
+                            elif code is None:
+                                continue
+                            elif code != PIN_OR_MARK and t_ns > since:
+                                if busy:
+                                    busy_ns += t_ns - since
+                                since = t_ns
+                            if code == ISR_ENTER:
+                                isrs.append(record[2])
+                                busy = True
+                            elif code == ISR_EXIT:
+                                name = record[2]
+                                if isrs and isrs[-1] == name:       # the innermost, as nearly always
+                                    isrs.pop()
+                                elif name in isrs:
+                                    del isrs[len(isrs) - 1 - isrs[::-1].index(name)]
+                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
+                            elif code == TASK_STATE:
+                                name, arg = record[2], record[3] if len(record) > 3 else None
+                                if arg == "running":
+                                    running = name
+                                elif running == name:
+                                    running = None
+                                busy = bool(isrs) or (running is not None and not is_idle_task(running))
+                                key = (name, str(arg))
+                                message = states.get(key)
+                                if message is None:    # a handful of tasks in a handful of states: made once
+                                    message = states[key] = emit(t_ns, f"/psoc/task/{name}", _json(
+                                        {"task": name, "state": key[1]}), TASK_STATE_SCHEMA)
+                                    yield message
+                                else:
+                                    yield new_message(Message, (t_ns + epoch_ns, message.topic, message.data))
+                            else:
+                                yield from self._trace_event(r, emit, t_ns, record[1], record[2],
+                                                             record[3] if len(record) > 3 else None)
+                        if record is not None:
+                            last = record[0]
+                finally:
+                    cpu.since, cpu.busy, cpu.busy_ns, cpu.running = since, busy, busy_ns, running
         if final:
             end = self._run_end_ns()
             if end is not None and (last is None or end >= last):
@@ -620,11 +688,10 @@ class RunStream:
 
     def _trace_event(self, r: _Robot, emit, t_ns: int, kind: str, name: str, arg: Any) -> Iterator[Message]:
         """A pin's or a mark's message (a task's state is :meth:`_trace_events`' own)."""
-        if kind == "pin" and self.pwm_period and PWM_PIN.fullmatch(name):
-            index = int(PWM_PIN.fullmatch(name).group(1)) - 1
+        if kind == "pin" and self.pwm_period and self._pwm_index(name) is not None:
+            index = self._pwm_index(name)
             r.duties[index] = arg / self.pwm_period
-            yield emit(t_ns, "/psoc/pwm", _json({"duty1": r.duties[0], "duty2": r.duties[1],
-                                                "duty3": r.duties[2], "changed": index + 1}))
+            yield emit(t_ns, "/psoc/pwm", _pwm_json(r.duties, index + 1))
         elif kind == "mark" and name == "wheel_setpoints":
             yield emit(t_ns, "/psoc/wheel_setpoints", _json({f"wheel{k + 1}_radps": float(v) for k, v in enumerate(arg)}))
         elif kind == "mark" and name == "reference":
@@ -636,6 +703,15 @@ class RunStream:
             yield emit(t_ns, "/psoc/events", fm.Log(timestamp=self._stamp(t_ns), level=level, name=f"{r.psoc}.firmware",
                                                     message=f"{name}: {arg}", file=r.file(TRACE_FILE),
                                                     line=0).encode())
+
+    def _pwm_index(self, pin: str) -> int | None:
+        """Which H-bridge's duty ``pin`` is (0, 1, 2), None for another pin; a handful of
+        pins, each matched once."""
+        index = self._pwm_pins.get(pin, -1)
+        if index == -1:
+            match = PWM_PIN.fullmatch(pin)
+            index = self._pwm_pins[pin] = None if match is None else int(match.group(1)) - 1
+        return index
 
     def _uart_lines(self, r: _Robot, emit, final: bool) -> Iterator[Message]:
         for line in r.uart.lines(final):
@@ -656,12 +732,35 @@ class OutOfOrder(ValueError):
 
 
 _TIME = attrgetter("t_ns")
+MERGE_WINDOW_NS = 1_000_000_000       # what a merge holds at once: a virtual second of messages
 
 
-def _in_order(messages: Iterable[Message]) -> Iterator[Message]:
-    last = -1 << 63
-    for msg in messages:
-        if msg.t_ns < last:
-            raise OutOfOrder(f"{msg.topic} at {msg.t_ns} ns after {last} ns")
-        last = msg.t_ns
-        yield msg
+def merge_in_windows(sources: Iterable[Iterable[Message]], window_ns: int = MERGE_WINDOW_NS) -> Iterator[Message]:
+    """``heapq.merge(*sources, key=t_ns)`` of sources each in time order: the messages of
+    every source up to the window's end, in the sources' order, then one stable sort of
+    them (ties in the sources' order, as the merge has them), so no heap step per message.
+    :class:`OutOfOrder` for a source that goes back in time."""
+    sources = [iter(source) for source in sources]
+    heads = [next(source, None) for source in sources]     # each source's next message not yet taken
+    while True:
+        start = min((head.t_ns for head in heads if head is not None), default=None)
+        if start is None:
+            return
+        end, batch = start + window_ns, []
+        for k, source in enumerate(sources):
+            head = heads[k]
+            if head is None or head.t_ns >= end:
+                continue
+            batch.append(head)
+            last, heads[k] = head.t_ns, None
+            for msg in source:
+                t = msg.t_ns
+                if t < last:
+                    raise OutOfOrder(f"{msg.topic} at {t} ns after {last} ns")
+                last = t
+                if t >= end:
+                    heads[k] = msg
+                    break
+                batch.append(msg)
+        batch.sort(key=_TIME)
+        yield from batch
