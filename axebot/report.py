@@ -125,14 +125,7 @@ def tracking_errors(truth: Iterable[dict[str, float]], traj: dict[str, Any], t0_
     return {"rms_m": math.sqrt(squares / count), "max_m": most, "after_s": transient_s, "samples": count}
 
 
-def paper_claims(events: Iterable) -> dict[str, Any]:
-    """The §5–§6 claims, measured on the kernel trace (:class:`PaperClaims`)."""
-    claims = PaperClaims()
-    claims.feed_all(events)
-    return claims.to_json()
-
-
-READ_KINDS = frozenset({"release", "job_end", "pin", "task_state"})      # what PaperClaims.feed looks at
+READ_KINDS = frozenset({"release", "job_end", "pin", "task_state"})      # what PaperClaims.feed_all looks at
 
 
 class PaperClaims:
@@ -148,9 +141,6 @@ class PaperClaims:
     def __init__(self) -> None:
         self.per_kinematic = self.most = self.inside = self.total = 0
         self.vin_low = self.distance_blocked = False
-
-    def feed(self, ev) -> None:
-        self.feed_all((ev,))
 
     def feed_all(self, events: Iterable) -> None:
         """Each record (a TraceEvent or the file's ``[t_ns, kind, name, arg]`` list) in turn."""

@@ -100,6 +100,10 @@ class ViewServer:
         self.view = view
         self._sock = listening_socket(host, port)
         self.address: tuple[str, int] = self._sock.getsockname()[:2]
+        host, bound = self.address
+        names = {host, f"[{host}]"} | ({"localhost"} if host in ("127.0.0.1", "::1") else set())
+        self.hosts = frozenset(f"{name}:{bound}" for name in names)       # what a request's Host may be
+        self.origins = frozenset(f"http://{h}" for h in self.hosts)
         self.not_found = 0            # requests for pages that do not exist (the page asks for none)
         self._loop = asyncio.new_event_loop()
         self._runner: web.AppRunner | None = None
@@ -157,7 +161,7 @@ class ViewServer:
         """The Host rule first; every error as JSON; a bug one logged line and a 500."""
         # DNS rebinding: a page of another site that resolves its name to 127.0.0.1 sends
         # its own Host, which is not ours
-        if request.headers.get("Host") not in self.view.allowed_hosts():
+        if request.headers.get("Host") not in self.hosts:
             return _refuse(HTTPStatus.MISDIRECTED_REQUEST, "unknown Host")
         try:
             return await handler(request)
@@ -194,7 +198,7 @@ class ViewServer:
         # a JSON body cannot come from another origin without a CORS preflight, which this
         # server never grants; an Origin header, when sent, must be our own
         if (request.content_type != "application/json"
-                or (origin is not None and origin.rstrip("/") not in {f"http://{h}" for h in self.view.allowed_hosts()})):
+                or (origin is not None and origin.rstrip("/") not in self.origins)):
             return _refuse(HTTPStatus.FORBIDDEN, "a goal comes as JSON from this page")
         if not self.view.token_ok(request.headers.get(TOKEN_HEADER)):
             return _refuse(HTTPStatus.FORBIDDEN, "this view asks a goal for its token: "

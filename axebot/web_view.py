@@ -371,11 +371,6 @@ class WebView:
     def robot_of(self, value: Any) -> int:
         return robot_number(value, self.robots)
 
-    def allowed_hosts(self) -> set[str]:
-        host, port = self.server.address
-        names = {host, f"[{host}]"} | ({"localhost"} if host in ("127.0.0.1", "::1") else set())
-        return {f"{name}:{port}" for name in names}
-
     def start(self) -> "WebView":
         self.server.start()
         return self

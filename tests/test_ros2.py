@@ -40,7 +40,12 @@ class Namespace:
         self.env = ros2_dds.environment(directory)
         self.procs: list[subprocess.Popen] = []
         subprocess.run(["ip", "netns", "add", self.name], check=True, capture_output=True, timeout=30)
-        subprocess.run(["ip", "-n", self.name, "link", "set", "lo", "up"], check=True, capture_output=True, timeout=30)
+        try:
+            subprocess.run(["ip", "-n", self.name, "link", "set", "lo", "up"], check=True, capture_output=True,
+                           timeout=30)
+        except BaseException:            # the caller never gets the namespace to close: delete it here
+            subprocess.run(["ip", "netns", "del", self.name], capture_output=True, timeout=30)
+            raise
 
     def popen(self, *cmd: str, log: str) -> subprocess.Popen:
         with open(self.dir / log, "ab") as out:

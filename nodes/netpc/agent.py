@@ -227,7 +227,7 @@ class NetpcAgent(Participant):
             try:
                 self._check_limits(kind, fields)
             except ValueError as err:
-                where = "" if self.frame.identity else (
+                where = "" if kind != "goal" or self.frame.identity else (
                     f" (a goal is sent in the odometry frame of a robot that starts at {list(self.frame.start)})")
                 raise ConfigError(f"mission: {err}{where}") from None
 

@@ -64,7 +64,6 @@ class TraceSummary:
     """``feed`` each record in time order, then ``to_json()``: ``analyse(...).to_json()``."""
 
     def __init__(self, header: dict[str, Any]) -> None:
-        self.header = header
         self.spec = header.get("tasks", {})
         run = header.get("run", {})
         self.end_ns = run["end_ns"] if isinstance(run, dict) and isinstance(run.get("end_ns"), int) else None
@@ -101,46 +100,7 @@ class TraceSummary:
         self._since = max(self._since, t_ns)
 
     def feed(self, ev: TraceEvent) -> None:
-        t_ns, kind, name, arg = ev
-        self.last_ns = t_ns
-        if kind not in COUNTED:
-            return
-        if kind in NAMING_KINDS and name not in self._named:
-            self._named.add(name)
-            self.names.append(name)
-        if kind in OWNER_KINDS:
-            self._close(t_ns if self.end_ns is None else min(t_ns, self.end_ns))
-            if kind == "task_state":
-                if arg == "running":
-                    self._running = name
-                elif self._running == name:
-                    self._running = None
-            elif kind == "isr_enter":
-                self._isrs.append(name)
-                self.isr_ns.setdefault(name, 0)
-            elif name in self._isrs:
-                del self._isrs[len(self._isrs) - 1 - self._isrs[::-1].index(name)]
-        if kind == "release":
-            task = self._task(name)
-            task.releases += 1
-            task.open.append(_Job(t_ns))
-            task.start_head(t_ns)
-        elif kind == "job_end":
-            task = self._task(name)
-            if task.open:
-                task.close_job(t_ns, self._deadline(name))
-            task.start_head(t_ns)
-        elif kind == "release_lost":
-            self._task(name).lost += 1
-        elif kind == "stack":
-            task = self._task(name)
-            task.stack_used = max(task.stack_used, arg)
-        elif kind == "task_state":
-            task = self._task(name)
-            if task.state == "running" and arg == "ready" and task.open and task.open[0].start_ns is not None:
-                task.preemptions += 1
-            task.state = arg
-            task.start_head(t_ns)
+        self.feed_all((ev,))
 
     def feed_all(self, events: Iterable[TraceEvent | list]) -> "TraceSummary":
         """:meth:`feed` of each record in turn (a TraceEvent or the trace file's own
