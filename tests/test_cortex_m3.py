@@ -273,3 +273,25 @@ dbc = ["{BATTERY_DBC}"]
     assert not (tmp_path / "run" / "ground_truth.csv").exists() and (tmp_path / "run" / "run.mcap").exists()
     ids = [line.split()[2].split("#")[0] for line in (tmp_path / "run" / "can.log").read_text().splitlines()]
     assert "340" in ids and "010" in ids        # the battery's report and the gateway's heartbeat (0x010)
+
+
+def test_a_closed_gdb_stub_frees_its_port_and_thread(build, tmp_path):
+    """A node built to check a scenario and closed, then built again on the same fixed
+    port (as `axebot up --inline` does): the first stub's port and thread are gone."""
+    import socket
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    settings = {"node": {"elf": str(build / "irq_timing.elf"), "clock_hz": 100_000_000, "gdb_port": port}}
+    first = CortexM3Node(settings, None)
+    stub = first.gdb
+    first.close()
+    assert not stub._thread.is_alive()
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection(("127.0.0.1", port), timeout=5).close()
+    second = CortexM3Node(settings, None)
+    try:
+        assert second.gdb.port == port
+        socket.create_connection(("127.0.0.1", port), timeout=5).close()   # the new stub answers
+    finally:
+        second.close()

@@ -39,6 +39,7 @@ class GdbStub:
         self._hold = wait               # the debugger holds the core (wait: from reset, until attached)
         self._halt_request = False      # Ctrl-C or an attach: halt at the next slice's end
         self._closing = False
+        self._conn: socket.socket | None = None   # the debugger's connection, while one is open
         self.server = socket.create_server(("127.0.0.1", port))
         self.port = self.server.getsockname()[1]
         self.core.halted_by = self._should_halt
@@ -73,6 +74,7 @@ class GdbStub:
                 conn, _ = self.server.accept()
             except OSError:
                 return
+            self._conn = conn
             with conn:
                 self._halt()
                 try:
@@ -80,6 +82,7 @@ class GdbStub:
                 except OSError:
                     pass
                 self._release()
+            self._conn = None
 
     def _halt(self) -> None:
         with self._cond:
@@ -216,7 +219,16 @@ class GdbStub:
             self.core.uc.reg_write(REGS[n], value)
 
     def close(self) -> None:
+        """Stop listening and end the session: ``close`` alone would not wake the thread
+        blocked in ``accept`` or ``recv`` on Linux, and the port would stay open."""
         with self._cond:
             self._closing = True
             self._cond.notify_all()
+        for sock in (self.server, self._conn):
+            if sock is not None:
+                try:
+                    sock.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass                  # not connected, or already gone
         self.server.close()
+        self._thread.join(timeout=5)
