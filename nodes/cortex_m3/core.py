@@ -29,8 +29,8 @@ from unicorn import UC_ARCH_ARM, UC_HOOK_CODE, UC_HOOK_INTR, UC_MEM_WRITE, UC_MO
 from unicorn import arm_const as A
 
 from nodes.cortex_m3.device import Device
-from nodes.cortex_m3.elf_image import ElfImage
-from nodes.cortex_m3.nvic import HARDFAULT, IRQ0, SVCALL, Nvic
+from nodes.cortex_m3.elf_image import CPSIE_I, ElfImage
+from nodes.cortex_m3.nvic import HARDFAULT, SVCALL, Nvic
 from nodes.cortex_m3.scs import SystemControl
 from nodes.cortex_m3.systick import SysTick
 from nodes.cortex_m3.unicorn_raw import RawUnicorn
@@ -256,7 +256,7 @@ class Core:
         """Do the watched CPSIE/MSR here (so the next instruction sees the mask open): its size."""
         uc = self.uc
         first = int.from_bytes(uc.mem_read(address, 2), "little")
-        if first == 0xB662:
+        if first == CPSIE_I:
             uc.reg_write(A.UC_ARM_REG_PRIMASK, 0)
             return 2
         second = int.from_bytes(uc.mem_read(address + 2, 2), "little")
@@ -435,12 +435,8 @@ class Core:
         if HARDFAULT in self.nvic.active or self._vector(HARDFAULT) in (0, 0xFFFFFFFF):
             self.lockup = why
             return
-        self.fault_reason = why
         self._enter(HARDFAULT, push=True)
 
     @property
     def ipsr(self) -> int:
         return self.nvic.current
-
-    def irq_number(self, irq: int) -> int:
-        return IRQ0 + irq

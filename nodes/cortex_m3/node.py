@@ -96,7 +96,7 @@ class CortexM3Node(Participant):
         self.gpio = LpcGpio(core)
         self.ethernet = EthernetSide(settings.get("ethernet", {}), scenario, run_dir)
         self.emac = LpcEmac(core, Dma(core.uc.mem_read, core.uc.mem_write), self._send_datagram,
-                            lambda: self.ethernet.station, lambda: self.ethernet.peer)
+                            self.ethernet.station, self.ethernet.peer)
         for device in (self.syscon, self.acf, self.can, self.uart, *self.timers, self.gpio, self.emac):
             core.add_device(device)
         self._rx_seq = 0
@@ -208,7 +208,7 @@ class CortexM3Node(Participant):
             out.update(device.status())
         if self.gdb is not None:
             out["gdb_port"] = self.gdb.port
-        line = self.uart.last_line()
+        line = out["uart_last_line"]               # the UART's status, above
         out["summary"] = (f"{self.image.path.name} at {self.clock_hz / 1e6:g} MHz, {out['state']}, "
                           f"{self.can.frames_sent} frames sent"
                           + (f", {self.emac.counts['tx_frames']} datagrams sent" if self.emac.counts["tx_frames"] else "")

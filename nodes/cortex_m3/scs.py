@@ -26,7 +26,6 @@ class SystemControl(Device):
         self.vtor = 0
         self.scr = 0
         self.ccr = 0x200                  # STKALIGN: 8-byte aligned stack frames
-        self.reset_requested = False
 
     def _bits(self, first: int, offset: int, test) -> int:
         word = 0
@@ -128,9 +127,7 @@ class SystemControl(Device):
         elif offset == 0xD08:
             self.vtor = value & 0xFFFFFF80
         elif offset == 0xD0C and value >> 16 == VECTKEY:
-            nv.prigroup = value >> 8 & 7
-            if value & 4:                                # SYSRESETREQ
-                self.reset_requested = True
+            nv.prigroup = value >> 8 & 7                 # SYSRESETREQ (bit 2) is not modelled
             board.stop_slice()
         elif offset == 0xD10:
             self.scr = value & 0x16

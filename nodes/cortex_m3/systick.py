@@ -22,7 +22,6 @@ class SysTick:
         self.countflag = False
         self._start = 0               # the cycle the counter (re)started at, with value _value0
         self._value0 = 0
-        self.wraps = 0
 
     # the counter, computed
     def value(self, cycle: int) -> int:
@@ -55,7 +54,6 @@ class SysTick:
 
     def _wrap(self) -> None:
         self.countflag = True
-        self.wraps += 1
         if self.csr & TICKINT:
             self.board.pend_exception(SYSTICK)
         self._reschedule()
@@ -65,7 +63,6 @@ class SysTick:
 
     # the registers (0xE000E010..0xE000E01C)
     def read(self, offset: int) -> int:
-        now = self.board.cycle
         if offset == 0x0:
             flag = self.countflag
             self.countflag = False            # COUNTFLAG clears when CSR is read
@@ -73,7 +70,7 @@ class SysTick:
         if offset == 0x4:
             return self.rvr
         if offset == 0x8:
-            return self.value(now)
+            return self.value(self.board.cycle)
         if offset == 0xC:
             return (self.board.clock_hz // 100 - 1) & 0xFFFFFF    # TENMS: 10 ms at the core clock
         return 0

@@ -232,8 +232,7 @@ class LpcEmac(Device):
     base = 0x50000000
     size = 0x4000
 
-    def __init__(self, board, dma: Dma, send: Callable[[bytes], None], station: Callable[[], Station],
-                 peer: Callable[[], Station]) -> None:
+    def __init__(self, board, dma: Dma, send: Callable[[bytes], None], station: Station, peer: Station) -> None:
         super().__init__(board)
         self.dma = dma
         self._send = send              # a UDP payload to the link peer, now
@@ -389,7 +388,7 @@ class LpcEmac(Device):
         self._tx_busy_to = index
 
     def _frame_out(self, frame: bytes) -> None:
-        payload = udp_payload(frame, self._station(), self._peer())
+        payload = udp_payload(frame, self._station, self._peer)
         if isinstance(payload, str):
             self.counts["tx_unmapped"] += 1
             self.last_unmapped = payload
@@ -438,7 +437,7 @@ class LpcEmac(Device):
     # ------------------------------------------------------------------ receive
     def message_arrives(self, payload: bytes) -> None:
         """A link message from the peer, delivered now: its frame into the receive descriptors."""
-        station, peer = self._station(), self._peer()
+        station, peer = self._station, self._peer
         if len(payload) + HEADERS > MAX_FRAME:
             self.counts["rx_unmappable"] += 1
             return

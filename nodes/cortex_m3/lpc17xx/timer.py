@@ -27,7 +27,6 @@ class LpcTimer(Device):
         self._start = 0                 # the cycle TC was _tc0 (with the prescaler at 0)
         self._tc0 = 0
         self._hold = (0, 0)             # after a reset match: (until this cycle, TC reads this)
-        self.matches = 0
 
     def _tick_cycles(self) -> int:
         return self.board.clock_hz // self._pclk_hz() * (self.pr + 1)
@@ -69,7 +68,6 @@ class LpcTimer(Device):
         found = self._next_match(cycle - 1)
         if found is None or found[0] != cycle:
             return
-        self.matches += 1
         reset = stop = False
         for n in found[1]:
             bits = self.mcr >> (3 * n) & 7
@@ -88,13 +86,12 @@ class LpcTimer(Device):
         self._reschedule(cycle)
 
     def read_word(self, offset: int) -> int:
-        now = self.board.cycle
         if offset == 0x00:
             return self.ir
         if offset == 0x04:
             return self.tcr
         if offset == 0x08:
-            return self.tc(now)
+            return self.tc(self.board.cycle)
         if offset == 0x0C:
             return self.pr
         if offset == 0x14:

@@ -46,7 +46,6 @@ class LpcUart(Device):
         return len(self._starts)
 
     def read_word(self, offset: int) -> int:
-        now = self.board.cycle
         if offset == 0x00:
             return self.dll if self.lcr & DLAB else 0
         if offset == 0x04:
@@ -56,6 +55,7 @@ class LpcUart(Device):
         if offset == 0x0C:
             return self.lcr
         if offset == 0x14:
+            now = self.board.cycle
             return (THRE if self._waiting(now) == 0 else 0) | (TEMT if now >= self.wire_free else 0)
         if offset == 0x1C:
             return self.scr
