@@ -162,18 +162,16 @@ class CortexM3Node(Participant):
     # ------------------------------------------------------------------ the participant
     def advance(self, t_start_ns: int, t_end_ns: int, inbox: list[Envelope]) -> Step:
         core = self.core
-        for env in inbox:
-            if env.kind == CAN and isinstance(env.payload, (list, tuple)) and len(env.payload) == 5:
-                self._rx_seq += 1
-                core.schedule(f"rx{self._rx_seq:012d}", max(core.cycle, self.cycles_at(env.t_ns)),
-                              self._frame_arrives(env))
-            elif env.kind == ETH and isinstance(env.payload, (list, tuple)) and len(env.payload) == 3 \
-                    and isinstance(env.payload[2], bytes):
-                self._rx_seq += 1
-                core.schedule(f"rx{self._rx_seq:012d}", max(core.cycle, self.cycles_at(env.t_ns)),
-                              self._datagram_arrives(env.payload[2]))
+        for env in inbox:              # of a shape the host has checked (network/host.py)
+            if env.kind == CAN:
+                arrives = self._frame_arrives(env)
+            elif env.kind == ETH:
+                arrives = self._datagram_arrives(env.payload[2])
             else:
                 self.malformed.drop("envelope", env.t_ns, f"a {env.kind} envelope the board has no input for")
+                continue
+            self._rx_seq += 1
+            core.schedule(f"rx{self._rx_seq:012d}", max(core.cycle, self.cycles_at(env.t_ns)), arrives)
         core.cut_cycle = NEVER
         self.in_advance = True
         try:

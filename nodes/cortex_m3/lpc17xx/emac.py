@@ -359,24 +359,23 @@ class LpcEmac(Device):
         if not self.command & CMD_TX_ENABLE:
             return
         n = self.tx_number + 1
+        end = self.tx_produce % n
         index = self._tx_busy_to
-        while index != self.tx_produce % n:
+        while index != end:
             chain, fragments, info = [], [], TINFO_NO_DESCRIPTOR | TINFO_ERROR     # until a Last is seen
             try:
-                while index != self.tx_produce % n:
-                    packet = self.dma.word(self.tx_descriptor + 8 * index)
-                    control = self.dma.word(self.tx_descriptor + 8 * index + 4)
-                    chain.append((index, control))
+                while index != end:
+                    chain.append((index, 0))     # taken, whatever its reads give: an error releases it
+                    at = self.tx_descriptor + 8 * index
                     index = (index + 1) % n
+                    packet, control = self.dma.word(at), self.dma.word(at + 4)
+                    chain[-1] = (chain[-1][0], control)
                     fragments.append(self.dma.read(packet, (control & CTRL_SIZE) + 1))
                     if control & CTRL_LAST:
                         info = 0
                         break
             except DmaError as err:
                 self._dma_error("transmit", err)
-                if not chain or chain[-1][0] != (index - 1) % n:
-                    chain.append((index, 0))
-                    index = (index + 1) % n
                 info = TINFO_ERROR
             if info:
                 self.counts["tx_errors"] += 1
