@@ -206,6 +206,26 @@ class TextLines:
             rest, self._rest = self._rest, b""
             yield rest.decode("utf-8", "replace").rstrip("\r")
 
+    def skip_to_end(self, start: int = 0) -> None:
+        """Go on from the file's present end (a line being written there is kept for the next
+        read), reading back from the end only as far as its last newline, not after ``start``."""
+        try:
+            src = open(self.path, "rb")
+        except FileNotFoundError:
+            return
+        with src:
+            size = src.seek(0, 2)
+            block = READ_BLOCK
+            while True:
+                begin = max(start, size - block)
+                src.seek(begin)
+                tail = src.read(size - begin)
+                cut = tail.rfind(b"\n")
+                if cut >= 0 or begin == start:
+                    self._offset, self._rest = size, tail[cut + 1:]
+                    return
+                block *= 4
+
 
 class CsvTable:
     def __init__(self, path: Path) -> None:
@@ -214,6 +234,17 @@ class CsvTable:
 
     def rows(self, final: bool = False) -> list[dict[str, float]]:
         return list(self.iter_rows(final))
+
+    def skip_to_end(self) -> None:
+        """Go on from the table's present end: its header read, the rows there skipped unread."""
+        try:
+            with open(self._lines.path, "rb") as src:
+                header = src.readline()
+        except FileNotFoundError:
+            return
+        if header.endswith(b"\n"):        # else the header is still being written: the next read takes it
+            self.columns = header.decode("utf-8", "replace").rstrip("\n").rstrip("\r").split(",")
+            self._lines.skip_to_end(start=len(header))
 
     def iter_rows(self, final: bool = False) -> Iterator[dict[str, float]]:
         for line in self._lines.lines(final):

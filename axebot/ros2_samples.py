@@ -122,8 +122,8 @@ class RunSamples:
         self.odom_frames = [OdometryFrame(start) for start in fleet.start_poses(scenario)]
         self.clock_ns = -1
         if from_end:
-            for f in self.files:
-                f.truth.rows(), f.telemetry.rows(), f.can.read()
+            for f in self.files:           # from the end back to its last newline, nothing before
+                f.truth.skip_to_end(), f.telemetry.skip_to_end(), f.can.skip_to_end()
 
     def poll(self, final: bool = False) -> list[Sample]:
         out: list[Sample] = []
