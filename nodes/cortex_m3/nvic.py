@@ -21,6 +21,7 @@ RESET, NMI, HARDFAULT, MEMMANAGE, BUSFAULT, USAGEFAULT = 1, 2, 3, 4, 5, 6
 SVCALL, DEBUGMON, PENDSV, SYSTICK = 11, 12, 14, 15
 IRQ0 = 16
 THREAD_PRIORITY = 256           # below every exception
+FIXED_PRIORITY = {RESET: -3, NMI: -2, HARDFAULT: -1}    # ARMv7-M B1.5.4: fixed above every configurable one
 
 
 class Nvic:
@@ -45,11 +46,15 @@ class Nvic:
             self.priority[number] = value & self.priority_mask
 
     def fixed_or_set(self, number: int) -> int:
-        return {RESET: -3, NMI: -2, HARDFAULT: -1}.get(number, self.priority[number])
+        return FIXED_PRIORITY.get(number, self.priority[number])
+
+    def _group_of(self, priority: int) -> int:
+        """A priority's group priority under PRIGROUP (its subpriority bits cleared)."""
+        return priority & (0xFF << (self.prigroup + 1)) & 0xFF
 
     def group(self, number: int) -> int:
         p = self.fixed_or_set(number)
-        return p if p < 0 else p & (0xFF << (self.prigroup + 1)) & 0xFF
+        return p if p < 0 else self._group_of(p)
 
     def execution_priority(self, masks: bool = True) -> int:
         running = min((self.group(n) for n in self.active), default=THREAD_PRIORITY)
@@ -59,7 +64,7 @@ class Nvic:
             if self.primask:
                 running = min(running, 0)
             if self.basepri:
-                running = min(running, self.basepri & (0xFF << (self.prigroup + 1)) & 0xFF)
+                running = min(running, self._group_of(self.basepri))
         return running
 
     # ------------------------------------------------------------------ pending
@@ -73,13 +78,17 @@ class Nvic:
         if level and IRQ0 + irq not in self.active:
             self.pending.add(IRQ0 + irq)
 
-    def next_to_take(self, masks: bool = True) -> int | None:
-        """The pending exception that preempts what runs now, if any."""
+    def highest_pending(self) -> int | None:
+        """The enabled pending exception taken first: group priority, then subpriority, then number."""
         candidates = [n for n in self.pending if self.enabled[n]]
         if not candidates:
             return None
-        best = min(candidates, key=lambda n: (self.group(n), self.fixed_or_set(n), n))
-        return best if self.group(best) < self.execution_priority(masks) else None
+        return min(candidates, key=lambda n: (self.group(n), self.fixed_or_set(n), n))
+
+    def next_to_take(self, masks: bool = True) -> int | None:
+        """The pending exception that preempts what runs now, if any."""
+        best = self.highest_pending()
+        return best if best is not None and self.group(best) < self.execution_priority(masks) else None
 
     def enter(self, number: int) -> None:
         self.pending.discard(number)

@@ -91,10 +91,10 @@ class SystemControl(Device):
 
     def _icsr(self) -> int:
         nv = self.nvic
-        pending = [n for n in nv.pending if nv.enabled[n]]
         word = nv.current
-        if pending:
-            word |= min(pending, key=lambda n: (nv.group(n), nv.fixed_or_set(n), n)) << 12
+        highest = nv.highest_pending()
+        if highest is not None:
+            word |= highest << 12                        # VECTPENDING
         if any(n >= IRQ0 for n in nv.pending):
             word |= 1 << 22                              # ISRPENDING
         if len(nv.active) <= 1:
